@@ -1,0 +1,1 @@
+//! SoftStar (in progress).
