@@ -92,6 +92,38 @@ pub enum Error {
         #[source]
         source: postcard::Error,
     },
+    /// The learner was given no examples.
+    #[error("no examples: the learner needs at least one demonstration")]
+    NoExamples,
+    /// Two lengths that must agree do not (parameter vector, feature vectors, checkpoint).
+    #[error("dimension mismatch in {what}: expected {expected}, found {found}")]
+    DimensionMismatch {
+        /// What was compared.
+        what: String,
+        /// The length required.
+        expected: usize,
+        /// The length found.
+        found: usize,
+    },
+    /// An engine returned no expected feature counts where the learner needs them.
+    #[error("the inference engine returned no expected feature counts for demonstration {example}")]
+    NoExpectedFeatures {
+        /// Index of the example.
+        example: usize,
+    },
+    /// The learner could not take a finite step even after stepping back and shrinking it.
+    #[error("learning diverged at epoch {epoch}, batch {batch} after {retries} step-backs: {source}")]
+    LearningDiverged {
+        /// Epoch (0-based) of the failed step.
+        epoch: usize,
+        /// Mini-batch (0-based) within the epoch.
+        batch: usize,
+        /// Step-backs tried for this step.
+        retries: usize,
+        /// The last failure.
+        #[source]
+        source: Box<Error>,
+    },
 }
 
 /// `Result` with this crate's [`Error`].

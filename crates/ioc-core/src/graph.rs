@@ -162,3 +162,48 @@ impl<G: CostFromStartBound, H> CostFromStartBound for Guided<G, H> {
         self.graph.cost_from_start_bound(s, theta)
     }
 }
+
+// A shared reference to a graph is a graph: lets wrappers such as `Guided` borrow large graphs.
+impl<G: StateSpace + ?Sized> StateSpace for &G {
+    type State = G::State;
+    fn start(&self) -> Self::State {
+        (**self).start()
+    }
+    fn is_goal(&self, s: &Self::State) -> bool {
+        (**self).is_goal(s)
+    }
+}
+impl<G: Successors + ?Sized> Successors for &G {
+    fn successors(&self, s: &Self::State, out: &mut Vec<Transition<Self::State>>) {
+        (**self).successors(s, out);
+    }
+}
+impl<G: Predecessors + ?Sized> Predecessors for &G {
+    fn goal(&self) -> Self::State {
+        (**self).goal()
+    }
+    fn predecessors(&self, s: &Self::State, out: &mut Vec<Transition<Self::State>>) {
+        (**self).predecessors(s, out);
+    }
+}
+impl<G: TransitionFeatures + ?Sized> TransitionFeatures for &G {
+    fn num_features(&self) -> usize {
+        (**self).num_features()
+    }
+    fn features(&self, s: &Self::State, action: ActionId, out: &mut [f64]) {
+        (**self).features(s, action, out);
+    }
+    fn cost(&self, s: &Self::State, action: ActionId, theta: &[f64]) -> f64 {
+        (**self).cost(s, action, theta)
+    }
+}
+impl<G: CostToGoBound + ?Sized> CostToGoBound for &G {
+    fn cost_to_go_bound(&self, s: &Self::State, theta: &[f64]) -> f64 {
+        (**self).cost_to_go_bound(s, theta)
+    }
+}
+impl<G: CostFromStartBound + ?Sized> CostFromStartBound for &G {
+    fn cost_from_start_bound(&self, s: &Self::State, theta: &[f64]) -> f64 {
+        (**self).cost_from_start_bound(s, theta)
+    }
+}

@@ -4,7 +4,9 @@ pub mod demo;
 pub mod error;
 pub mod graph;
 pub mod inference;
+pub mod learner;
 pub mod numerics;
+pub mod synthetic;
 
 pub use demo::Demonstration;
 pub use error::{Error, Result};
@@ -13,3 +15,6 @@ pub use graph::{
     TransitionFeatures,
 };
 pub use inference::{Inference, InferenceEngine, StateValues, TracePoint};
+pub use learner::{
+    Checkpoint, EpochStats, Example, FittedModel, LastGood, Learner, LearnerParams, NoProgress, Progress, ThetaBox,
+};

@@ -1,0 +1,96 @@
+//! The two directions a SoftStar search can run in, behind one small trait, so the forward
+//! search (Algorithm 4) and the reverse half of bidirectional search (Algorithm 5) share code.
+
+use ioc_core::{CostFromStartBound, Model, Predecessors, Transition};
+
+/// What the search engine needs from a direction.
+pub(crate) trait Direction: Sync {
+    type State: Copy + Eq + std::hash::Hash + std::fmt::Debug + Send + Sync;
+    /// Where mass starts (forward: start; reverse: goal).
+    fn source(&self) -> Self::State;
+    /// Whether reaching `s` completes a path (forward: a goal; reverse: the start).
+    fn is_target(&self, s: &Self::State) -> bool;
+    /// Whether a target is terminal (forward: goals are; reverse: paths may revisit the start).
+    fn target_is_terminal(&self) -> bool;
+    /// Neighbours in this direction.
+    fn neighbours(&self, s: &Self::State, out: &mut Vec<Transition<Self::State>>);
+    /// Admissible lower bound on the soft cost from `s` to the target in this direction.
+    fn heuristic(&self, s: &Self::State) -> f64;
+    /// Cost of the forward transition behind the edge `s -> tr.next` of this direction.
+    fn cost(&self, s: &Self::State, tr: &Transition<Self::State>) -> f64;
+    /// Features of the forward transition behind the edge `s -> tr.next`.
+    fn features(&self, s: &Self::State, tr: &Transition<Self::State>, out: &mut [f64]);
+    /// Feature count.
+    fn num_features(&self) -> usize;
+}
+
+/// Forward search from the start towards the goals.
+pub(crate) struct Forward<'a, G> {
+    pub graph: &'a G,
+    pub theta: &'a [f64],
+    pub guided: bool,
+}
+
+impl<G: Model> Direction for Forward<'_, G> {
+    type State = G::State;
+    fn source(&self) -> G::State {
+        self.graph.start()
+    }
+    fn is_target(&self, s: &G::State) -> bool {
+        self.graph.is_goal(s)
+    }
+    fn target_is_terminal(&self) -> bool {
+        true
+    }
+    fn neighbours(&self, s: &G::State, out: &mut Vec<Transition<G::State>>) {
+        self.graph.successors(s, out);
+    }
+    fn heuristic(&self, s: &G::State) -> f64 {
+        if self.guided { self.graph.cost_to_go_bound(s, self.theta) } else { 0.0 }
+    }
+    fn cost(&self, s: &G::State, tr: &Transition<G::State>) -> f64 {
+        self.graph.cost(s, tr.action, self.theta)
+    }
+    fn features(&self, s: &G::State, tr: &Transition<G::State>, out: &mut [f64]) {
+        self.graph.features(s, tr.action, out);
+    }
+    fn num_features(&self) -> usize {
+        self.graph.num_features()
+    }
+}
+
+/// Reverse search from the (single) goal towards the start over reversed transitions.
+pub(crate) struct Reverse<'a, G> {
+    pub graph: &'a G,
+    pub theta: &'a [f64],
+    pub guided: bool,
+}
+
+impl<G: Model + Predecessors + CostFromStartBound> Direction for Reverse<'_, G> {
+    type State = G::State;
+    fn source(&self) -> G::State {
+        self.graph.goal()
+    }
+    fn is_target(&self, s: &G::State) -> bool {
+        *s == self.graph.start()
+    }
+    fn target_is_terminal(&self) -> bool {
+        false
+    }
+    fn neighbours(&self, s: &G::State, out: &mut Vec<Transition<G::State>>) {
+        self.graph.predecessors(s, out);
+    }
+    fn heuristic(&self, s: &G::State) -> f64 {
+        if self.guided { self.graph.cost_from_start_bound(s, self.theta) } else { 0.0 }
+    }
+    fn cost(&self, _s: &G::State, tr: &Transition<G::State>) -> f64 {
+        // The reversed edge s <- p stands for the forward transition p -> s.
+        self.graph.cost(&tr.next, tr.action, self.theta)
+    }
+    fn features(&self, _s: &G::State, tr: &Transition<G::State>, out: &mut [f64]) {
+        self.graph.features(&tr.next, tr.action, out);
+    }
+    fn num_features(&self) -> usize {
+        self.graph.num_features()
+    }
+}

@@ -1,0 +1,134 @@
+//! Parameters, validated into a checked [`SoftStar`] engine.
+
+use std::time::Duration;
+
+use crate::error::{Error, Result};
+
+/// User-facing SoftStar parameters. Validate with [`SoftStarParams::validate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SoftStarParams {
+    /// Tolerance `eps` in nats: stop once `ln Z` is known to within `eps` (Theorem 3).
+    pub epsilon: f64,
+    /// Use the graph's admissible heuristic; `false` gives the unguided search (`h_hat = 0`,
+    /// "Dijkstra-like"), whose bound is valid when every state's goal mass is at most 1.
+    pub guided: bool,
+    /// Beam search: cap the queue at this many states, discarding the rest (no guarantee;
+    /// the reported bound becomes `+inf` once anything is discarded).
+    pub beam_width: Option<usize>,
+    /// Stop after this many pops, unconverged.
+    pub max_pops: Option<u64>,
+    /// Stop after this much wall-clock time, unconverged.
+    pub time_limit: Option<Duration>,
+    /// Compute expected feature counts (backward pass over the explored subgraph).
+    pub expected_features: bool,
+    /// Return soft values of every discovered state.
+    pub state_values: bool,
+    /// Minimum pops between anytime-trace points.
+    pub trace_every: u64,
+    /// A residual mass above `e^{divergence_log_mass}` is reported as divergence.
+    pub divergence_log_mass: f64,
+    /// Convergence tolerance (max change in log space) of the backward pass.
+    pub backward_tolerance: f64,
+    /// Sweep limit of the backward pass.
+    pub backward_max_sweeps: usize,
+}
+
+impl SoftStarParams {
+    /// Guided SoftStar to tolerance `epsilon`, with expected feature counts.
+    #[must_use]
+    pub fn new(epsilon: f64) -> Self {
+        Self {
+            epsilon,
+            guided: true,
+            beam_width: None,
+            max_pops: None,
+            time_limit: None,
+            expected_features: true,
+            state_values: false,
+            trace_every: 1,
+            divergence_log_mass: 500.0,
+            backward_tolerance: 1e-13,
+            backward_max_sweeps: 100_000,
+        }
+    }
+
+    /// The unguided configuration (`h_hat = 0`).
+    #[must_use]
+    pub fn unguided(mut self) -> Self {
+        self.guided = false;
+        self
+    }
+
+    /// The beam-search configuration with queue cap `k`.
+    #[must_use]
+    pub fn beam(mut self, k: usize) -> Self {
+        self.beam_width = Some(k);
+        self
+    }
+
+    /// Checks every field and returns the engine.
+    pub fn validate(self) -> Result<SoftStar> {
+        if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
+            return Err(Error::InvalidParameter { name: "epsilon", reason: format!("must be finite and > 0, got {}", self.epsilon) });
+        }
+        if self.beam_width == Some(0) {
+            return Err(Error::InvalidParameter { name: "beam_width", reason: "must be at least 1".into() });
+        }
+        if self.max_pops == Some(0) {
+            return Err(Error::InvalidParameter { name: "max_pops", reason: "must be at least 1".into() });
+        }
+        if !(self.divergence_log_mass.is_finite() && self.divergence_log_mass > 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "divergence_log_mass",
+                reason: format!("must be finite and > 0, got {}", self.divergence_log_mass),
+            });
+        }
+        if !(self.backward_tolerance.is_finite() && self.backward_tolerance > 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "backward_tolerance",
+                reason: format!("must be finite and > 0, got {}", self.backward_tolerance),
+            });
+        }
+        if self.backward_max_sweeps == 0 {
+            return Err(Error::InvalidParameter { name: "backward_max_sweeps", reason: "must be at least 1".into() });
+        }
+        Ok(SoftStar {
+            epsilon: self.epsilon,
+            guided: self.guided,
+            beam_width: self.beam_width,
+            max_pops: self.max_pops,
+            time_limit: self.time_limit,
+            expected_features: self.expected_features,
+            state_values: self.state_values,
+            trace_every: self.trace_every.max(1),
+            divergence_log_mass: self.divergence_log_mass,
+            backward_tolerance: self.backward_tolerance,
+            backward_max_sweeps: self.backward_max_sweeps,
+        })
+    }
+}
+
+/// A validated SoftStar engine; run it with [`SoftStar::run`] or
+/// [`SoftStar::run_bidirectional`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SoftStar {
+    pub(crate) epsilon: f64,
+    pub(crate) guided: bool,
+    pub(crate) beam_width: Option<usize>,
+    pub(crate) max_pops: Option<u64>,
+    pub(crate) time_limit: Option<Duration>,
+    pub(crate) expected_features: bool,
+    pub(crate) state_values: bool,
+    pub(crate) trace_every: u64,
+    pub(crate) divergence_log_mass: f64,
+    pub(crate) backward_tolerance: f64,
+    pub(crate) backward_max_sweeps: usize,
+}
+
+impl SoftStar {
+    /// The tolerance `eps` in nats.
+    #[must_use]
+    pub fn epsilon(&self) -> f64 {
+        self.epsilon
+    }
+}

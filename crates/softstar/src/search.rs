@@ -1,0 +1,410 @@
+//! The SoftStar search core: best-first mass propagation with the Theorem-3 bound, and the
+//! backward pass over the explored subgraph.
+//!
+//! Reading of Algorithm 4 (see `docs/softstar.md`): every discovered state `s` carries a settled
+//! mass `m(s)` and an unpropagated residual `r(s)` (both as logarithms). Popping the state with
+//! the largest `r(s) e^{-h_hat(s)}` (smallest `f_soft = d_soft + h_hat`) moves its residual into
+//! `m(s)` and pushes `r(s) e^{-cost}` to each successor. Mass reaching a target is counted in
+//! `arrived`, the estimate of `Z`. With an admissible heuristic the uncounted mass of target
+//! paths is at most `R = sum_{queued s} r(s) e^{-h_hat(s)}` — Theorem 3's bound — so
+//! `ln Z` lies in `[ln arrived, ln(arrived + R)]`.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+use std::time::Instant;
+
+use ioc_core::numerics::{log_add_exp, log_sum_exp};
+use ioc_core::{StateValues, TracePoint, Transition};
+
+use crate::direction::Direction;
+use crate::error::{Error, Result};
+use crate::params::SoftStar;
+use crate::queue::IndexedMaxHeap;
+
+/// Fx-style multiplicative hasher: state keys are small integers or bit-packed words, so a
+/// cryptographic hasher would dominate the cost of an expansion.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct FxHasher(u64);
+
+impl Hasher for FxHasher {
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(8) {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.write_u64(u64::from_le_bytes(word));
+        }
+    }
+    #[inline]
+    fn write_u32(&mut self, i: u32) {
+        self.write_u64(u64::from(i));
+    }
+    #[inline]
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    #[inline]
+    fn write_usize(&mut self, i: usize) {
+        self.write_u64(i as u64);
+    }
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+type FxMap<K, V> = HashMap<K, V, BuildHasherDefault<FxHasher>>;
+
+const UNEXPANDED: u64 = u64::MAX;
+
+/// Where a search stands: `ln Z` lies in `[lower, upper]`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Status {
+    pub lower: f64,
+    pub upper: f64,
+    pub exhausted: bool,
+}
+
+impl Status {
+    /// `ln(1 + R / arrived)`: the error bound on `lower` in nats.
+    pub fn own_bound(&self) -> f64 {
+        if self.lower == f64::NEG_INFINITY {
+            f64::INFINITY
+        } else {
+            (self.upper - self.lower).max(0.0)
+        }
+    }
+}
+
+/// One run of SoftStar in one direction.
+pub(crate) struct Search<'d, D: Direction> {
+    dir: &'d D,
+    cfg: &'d SoftStar,
+    index: FxMap<D::State, u32>,
+    states: Vec<D::State>,
+    h_hat: Vec<f64>,
+    settled: Vec<f64>,
+    resid: Vec<f64>,
+    edge_start: Vec<u64>,
+    edge_len: Vec<u32>,
+    order: Vec<u32>,
+    e_target: Vec<u32>,
+    e_logw: Vec<f64>,
+    e_action: Vec<u32>,
+    heap: IndexedMaxHeap,
+    /// `ln` of the mass that has reached a target.
+    arrived: f64,
+    /// `ln R` at the last check.
+    log_r: f64,
+    pub pops: u64,
+    pub expanded: u64,
+    pub relaxations: u64,
+    work_since_check: u64,
+    pub pruned: bool,
+    scratch: Vec<Transition<D::State>>,
+    removed: Vec<(f64, u32)>,
+    pub trace: Vec<TracePoint>,
+    trace_every: u64,
+    last_trace_pops: u64,
+    started: Instant,
+}
+
+impl<'d, D: Direction> Search<'d, D> {
+    pub fn new(dir: &'d D, cfg: &'d SoftStar) -> Result<Self> {
+        let mut search = Self {
+            dir,
+            cfg,
+            index: FxMap::default(),
+            states: Vec::new(),
+            h_hat: Vec::new(),
+            settled: Vec::new(),
+            resid: Vec::new(),
+            edge_start: Vec::new(),
+            edge_len: Vec::new(),
+            order: Vec::new(),
+            e_target: Vec::new(),
+            e_logw: Vec::new(),
+            e_action: Vec::new(),
+            heap: IndexedMaxHeap::new(),
+            arrived: f64::NEG_INFINITY,
+            log_r: f64::NEG_INFINITY,
+            pops: 0,
+            expanded: 0,
+            relaxations: 0,
+            work_since_check: 0,
+            pruned: false,
+            scratch: Vec::new(),
+            removed: Vec::new(),
+            trace: Vec::new(),
+            trace_every: cfg.trace_every,
+            last_trace_pops: 0,
+            started: Instant::now(),
+        };
+        let source = dir.source();
+        let id = search.intern(source)?;
+        if dir.is_target(&source) {
+            search.arrived = 0.0;
+        }
+        if !(dir.is_target(&source) && dir.target_is_terminal()) {
+            search.add_residual(id, 0.0);
+        }
+        Ok(search)
+    }
+
+    /// Id of `s`, creating it (with its heuristic) on first sight.
+    fn intern(&mut self, s: D::State) -> Result<u32> {
+        if let Some(&id) = self.index.get(&s) {
+            return Ok(id);
+        }
+        let id = u32::try_from(self.states.len()).map_err(|_| Error::TooManyStates)?;
+        let h = self.dir.heuristic(&s);
+        if h.is_nan() {
+            return Err(Error::NonFinite { what: format!("heuristic of state {s:?} is NaN") });
+        }
+        self.index.insert(s, id);
+        self.states.push(s);
+        self.h_hat.push(h);
+        self.settled.push(f64::NEG_INFINITY);
+        self.resid.push(f64::NEG_INFINITY);
+        self.edge_start.push(UNEXPANDED);
+        self.edge_len.push(0);
+        Ok(id)
+    }
+
+    #[inline]
+    fn add_residual(&mut self, id: u32, log_amount: f64) {
+        let i = id as usize;
+        let r = log_add_exp(self.resid[i], log_amount);
+        self.resid[i] = r;
+        self.heap.push_or_increase(id, r - self.h_hat[i]);
+    }
+
+    fn expand(&mut self, id: u32) -> Result<()> {
+        let s = self.states[id as usize];
+        let mut scratch = std::mem::take(&mut self.scratch);
+        scratch.clear();
+        self.dir.neighbours(&s, &mut scratch);
+        let start = self.e_target.len() as u64;
+        let outcome = self.store_edges(&s, &scratch);
+        self.scratch = scratch;
+        outcome?;
+        self.edge_start[id as usize] = start;
+        self.edge_len[id as usize] = (self.e_target.len() as u64 - start) as u32;
+        self.order.push(id);
+        self.expanded += 1;
+        Ok(())
+    }
+
+    fn store_edges(&mut self, s: &D::State, transitions: &[Transition<D::State>]) -> Result<()> {
+        let keep_actions = self.cfg.expected_features;
+        for tr in transitions {
+            let cost = self.dir.cost(s, tr);
+            let logw = tr.log_prob - cost;
+            if logw.is_nan() || logw == f64::INFINITY {
+                return Err(Error::NonFinite {
+                    what: format!("transition {s:?} -> {:?} (action {}) has cost {cost}", tr.next, tr.action),
+                });
+            }
+            if logw == f64::NEG_INFINITY {
+                continue;
+            }
+            let t = self.intern(tr.next)?;
+            self.e_target.push(t);
+            self.e_logw.push(logw);
+            if keep_actions {
+                self.e_action.push(tr.action);
+            }
+        }
+        Ok(())
+    }
+
+    /// Pops the best queued state and propagates its residual. Returns `false` when the queue
+    /// is empty.
+    pub fn step(&mut self) -> Result<bool> {
+        let Some((_, id)) = self.heap.pop() else { return Ok(false) };
+        let i = id as usize;
+        let amount = std::mem::replace(&mut self.resid[i], f64::NEG_INFINITY);
+        if amount > self.cfg.divergence_log_mass {
+            return Err(Error::Divergent { log_mass: amount, state: format!("{:?}", self.states[i]) });
+        }
+        self.settled[i] = log_add_exp(self.settled[i], amount);
+        self.pops += 1;
+        if self.edge_start[i] == UNEXPANDED {
+            self.expand(id)?;
+        }
+        let lo = self.edge_start[i] as usize;
+        let hi = lo + self.edge_len[i] as usize;
+        let terminal = self.dir.target_is_terminal();
+        for e in lo..hi {
+            let t = self.e_target[e];
+            let push = amount + self.e_logw[e];
+            let target = self.dir.is_target(&self.states[t as usize]);
+            if target {
+                self.arrived = log_add_exp(self.arrived, push);
+                if terminal {
+                    self.settled[t as usize] = log_add_exp(self.settled[t as usize], push);
+                    continue;
+                }
+            }
+            self.add_residual(t, push);
+        }
+        let relaxed = (hi - lo) as u64;
+        self.relaxations += relaxed;
+        self.work_since_check += relaxed + 1;
+        if let Some(k) = self.cfg.beam_width {
+            if self.heap.len() > k + k / 4 + 1 {
+                let mut removed = std::mem::take(&mut self.removed);
+                self.heap.truncate_to_best(k, &mut removed);
+                for &(_, dropped) in &removed {
+                    self.resid[dropped as usize] = f64::NEG_INFINITY;
+                }
+                self.pruned |= !removed.is_empty();
+                self.removed = removed;
+            }
+        }
+        Ok(true)
+    }
+
+    /// Whether enough work has happened since the last exact bound computation that another
+    /// one costs at most as much as the work itself (keeps bound upkeep out of the hot loop).
+    pub fn check_due(&self) -> bool {
+        self.work_since_check >= self.heap.len() as u64 || self.heap.is_empty()
+    }
+
+    /// Recomputes `R` exactly from the queue and records a trace point.
+    pub fn check(&mut self) -> Status {
+        self.work_since_check = 0;
+        let priorities: Vec<f64> = self.heap.iter().map(|(p, _)| p).collect();
+        self.log_r = log_sum_exp(&priorities);
+        let status = self.status();
+        if self.pops >= self.last_trace_pops + self.trace_every || status.exhausted {
+            self.record_trace(&status);
+        }
+        status
+    }
+
+    fn record_trace(&mut self, status: &Status) {
+        self.last_trace_pops = self.pops;
+        self.trace.push(TracePoint {
+            seconds: self.started.elapsed().as_secs_f64(),
+            log_partition: status.lower,
+            bound: if self.pruned { f64::INFINITY } else { status.own_bound() },
+            work: self.relaxations,
+        });
+        if self.trace.len() >= 4096 {
+            // Thin the trace so memory stays bounded on long runs.
+            let kept: Vec<TracePoint> = self.trace.iter().copied().step_by(2).collect();
+            self.trace = kept;
+            self.trace_every = self.trace_every.saturating_mul(2).max(1);
+        }
+    }
+
+    /// Status as of the last [`check`](Self::check).
+    pub fn status(&self) -> Status {
+        Status {
+            lower: self.arrived,
+            upper: log_add_exp(self.arrived, self.log_r),
+            exhausted: self.heap.is_empty(),
+        }
+    }
+
+    pub fn elapsed(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    /// Backward pass over the explored subgraph (Algorithm 4's second loop): `ln Y(s)`, the mass
+    /// of paths from `s` to a target using only explored states, by Gauss–Seidel sweeps in
+    /// reverse expansion order until no value moves by more than `tol` (one sweep is exact on
+    /// acyclic explored sets; cycles need a few more).
+    pub fn backward_values(&self, tol: f64, max_sweeps: usize) -> Result<Vec<f64>> {
+        let n = self.states.len();
+        let terminal = self.dir.target_is_terminal();
+        let base: Vec<f64> =
+            self.states.iter().map(|s| if self.dir.is_target(s) { 0.0 } else { f64::NEG_INFINITY }).collect();
+        let mut y = base.clone();
+        let mut terms: Vec<f64> = Vec::new();
+        for sweep in 0..max_sweeps {
+            let mut change: f64 = 0.0;
+            for &id in self.order.iter().rev() {
+                let i = id as usize;
+                if terminal && base[i] == 0.0 {
+                    continue;
+                }
+                let lo = self.edge_start[i] as usize;
+                let hi = lo + self.edge_len[i] as usize;
+                terms.clear();
+                terms.push(base[i]);
+                terms.extend((lo..hi).map(|e| self.e_logw[e] + y[self.e_target[e] as usize]));
+                let new = log_sum_exp(&terms);
+                let old = y[i];
+                if new != old {
+                    let d = if old == f64::NEG_INFINITY { f64::INFINITY } else { (new - old).abs() };
+                    change = change.max(d);
+                }
+                y[i] = new;
+            }
+            if change <= tol {
+                return Ok(y);
+            }
+            if sweep + 1 == max_sweeps {
+                return Err(Error::BackwardPassNotConverged { sweeps: max_sweeps, last_change: change });
+            }
+        }
+        debug_assert!(n == 0 || max_sweeps == 0);
+        Ok(y)
+    }
+
+    /// `ln` of the mass that reached each state (settled plus pending residual).
+    pub fn reached(&self) -> Vec<f64> {
+        self.settled.iter().zip(&self.resid).map(|(&m, &r)| log_add_exp(m, r)).collect()
+    }
+
+    /// Expected feature counts (eq. 4.4 and 4.9) from reached masses `x` and backward values
+    /// `y`, normalised by the explored-subgraph partition function `y(source)`.
+    pub fn expected_features(&self, x: &[f64], y: &[f64]) -> Vec<f64> {
+        let k = self.dir.num_features();
+        let mut total = vec![0.0; k];
+        let mut f = vec![0.0; k];
+        let log_z = y[0]; // the source has id 0
+        for &id in &self.order {
+            let i = id as usize;
+            if x[i] == f64::NEG_INFINITY {
+                continue;
+            }
+            let s = self.states[i];
+            let lo = self.edge_start[i] as usize;
+            for e in lo..lo + self.edge_len[i] as usize {
+                let t = self.e_target[e] as usize;
+                let p = (x[i] + self.e_logw[e] + y[t] - log_z).exp();
+                if p == 0.0 || !p.is_finite() {
+                    continue;
+                }
+                let tr = Transition { action: self.e_action[e], next: self.states[t], log_prob: 0.0 };
+                f.iter_mut().for_each(|v| *v = 0.0);
+                self.dir.features(&s, &tr, &mut f);
+                for (acc, v) in total.iter_mut().zip(&f) {
+                    *acc += p * v;
+                }
+            }
+        }
+        total
+    }
+
+    /// Per-state values: `forward` says whether this search ran from the start (so reached
+    /// mass is `d_soft` and backward values are `h_soft`) or from the goal (the reverse).
+    pub fn state_values(&self, x: &[f64], y: Option<&[f64]>, forward: bool) -> Vec<StateValues<D::State>> {
+        self.states
+            .iter()
+            .enumerate()
+            .map(|(i, &state)| {
+                let pushed = -x[i];
+                let pulled = y.map_or(f64::INFINITY, |y| -y[i]);
+                if forward {
+                    StateValues { state, d_soft: pushed, h_soft: pulled }
+                } else {
+                    StateValues { state, d_soft: pulled, h_soft: pushed }
+                }
+            })
+            .collect()
+    }
+}

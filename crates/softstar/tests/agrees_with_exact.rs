@@ -1,0 +1,178 @@
+//! SoftStar against exact inference on small random graphs with cycles (deterministic and
+//! stochastic): `ln Z`, expected feature counts, the bound, beam search and bad input.
+
+use ioc_core::exact::{self, ExactOptions, ExactSolution};
+use ioc_core::explicit::{ExplicitGraph, RandomGraphParams, random_graph};
+use ioc_core::{CostFromStartBound, CostToGoBound, Predecessors, StateSpace, Successors, Transition, TransitionFeatures};
+use proptest::prelude::*;
+use softstar::{Error, SoftStarParams};
+
+/// An explicit graph guided by `alpha` times the exact soft values in both directions.
+struct Scaled<'a> {
+    graph: &'a ExplicitGraph,
+    h: Vec<f64>,
+    d: Vec<f64>,
+}
+
+impl<'a> Scaled<'a> {
+    fn new(graph: &'a ExplicitGraph, exact: &ExactSolution<u32>, alpha: f64) -> Self {
+        let n = graph.num_nodes();
+        let mut h = vec![f64::INFINITY; n];
+        let mut d = vec![f64::INFINITY; n];
+        for (i, s) in exact.states.iter().enumerate() {
+            // alpha * v is admissible for v >= 0; a negative soft value is kept as it is.
+            let scale = |v: f64| if v > 0.0 { alpha * v } else { v };
+            h[*s as usize] = scale(exact.h_soft[i]);
+            d[*s as usize] = scale(exact.d_soft[i]);
+        }
+        Self { graph, h, d }
+    }
+}
+
+impl StateSpace for Scaled<'_> {
+    type State = u32;
+    fn start(&self) -> u32 {
+        self.graph.start()
+    }
+    fn is_goal(&self, s: &u32) -> bool {
+        self.graph.is_goal(s)
+    }
+}
+impl Successors for Scaled<'_> {
+    fn successors(&self, s: &u32, out: &mut Vec<Transition<u32>>) {
+        self.graph.successors(s, out);
+    }
+}
+impl Predecessors for Scaled<'_> {
+    fn goal(&self) -> u32 {
+        self.graph.goal()
+    }
+    fn predecessors(&self, s: &u32, out: &mut Vec<Transition<u32>>) {
+        self.graph.predecessors(s, out);
+    }
+}
+impl TransitionFeatures for Scaled<'_> {
+    fn num_features(&self) -> usize {
+        self.graph.num_features()
+    }
+    fn features(&self, s: &u32, a: u32, out: &mut [f64]) {
+        self.graph.features(s, a, out);
+    }
+}
+impl CostToGoBound for Scaled<'_> {
+    fn cost_to_go_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
+        self.h[*s as usize]
+    }
+}
+impl CostFromStartBound for Scaled<'_> {
+    fn cost_from_start_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
+        self.d[*s as usize]
+    }
+}
+
+fn params() -> impl Strategy<Value = (u64, RandomGraphParams, f64)> {
+    (any::<u64>(), 2usize..=200, 1usize..=4, 1usize..=4, any::<bool>(), 0.05f64..1.0, 0.0f64..=1.0).prop_map(
+        |(seed, nodes, out_degree, num_features, stochastic, margin, alpha)| {
+            let p = RandomGraphParams { nodes, out_degree, num_features, stochastic, goals: 1, dead_ends: false, margin };
+            (seed, p, alpha)
+        },
+    )
+}
+
+fn exact_of(graph: &ExplicitGraph, theta: &[f64]) -> ExactSolution<u32> {
+    let options = ExactOptions { expected_features: true, ..ExactOptions::default() };
+    exact::dense(graph, theta, &options).expect("convergent random graphs solve exactly")
+}
+
+fn assert_features_close(got: &[f64], want: &[f64]) -> Result<(), TestCaseError> {
+    for (k, (g, w)) in got.iter().zip(want).enumerate() {
+        prop_assert!((g - w).abs() <= 1e-6 * w.abs().max(1.0), "feature {k}: {g} vs exact {w}");
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// At eps = 1e-9 forward and bidirectional SoftStar match exact ln Z within 1e-6 and the
+    /// expected feature counts within 1e-6 relative.
+    #[test]
+    fn tight_tolerance_matches_exact((seed, p, alpha) in params()) {
+        let graph = random_graph(seed, p);
+        let theta = p.convergent_theta();
+        let exact = exact_of(&graph, &theta);
+        let guided = Scaled::new(&graph, &exact, alpha);
+        let engine = SoftStarParams::new(1e-9).validate().unwrap();
+        for (name, out) in [("forward", engine.run(&guided, &theta)), ("bidirectional", engine.run_bidirectional(&guided, &theta))] {
+            let out = out.unwrap();
+            prop_assert!(out.converged, "{name} did not converge");
+            prop_assert!((out.log_partition - exact.log_partition).abs() <= 1e-6,
+                "{name}: ln Z {} vs exact {}", out.log_partition, exact.log_partition);
+            assert_features_close(out.expected_features.as_ref().unwrap(), exact.expected_features.as_ref().unwrap())?;
+        }
+    }
+
+    /// At any tolerance the reported bound covers the true error, the estimate is a lower
+    /// bound, and a converged run is within eps; beam search never claims a bound it lacks.
+    #[test]
+    fn bound_covers_true_error((seed, p, alpha) in params(), eps in 1e-6f64..2.0, beam in 1usize..20) {
+        let graph = random_graph(seed, p);
+        let theta = p.convergent_theta();
+        let exact = exact_of(&graph, &theta);
+        let guided = Scaled::new(&graph, &exact, alpha);
+        let mut settings = SoftStarParams::new(eps);
+        settings.expected_features = false;
+        let engine = settings.clone().validate().unwrap();
+        let unguided = settings.clone().unguided().validate().unwrap();
+        let runs = [
+            engine.run(&guided, &theta).unwrap(),
+            engine.run_bidirectional(&guided, &theta).unwrap(),
+            unguided.run(&guided, &theta).unwrap(),
+        ];
+        for out in &runs {
+            let err = exact.log_partition - out.log_partition;
+            prop_assert!(err >= -1e-9, "estimate {} above exact {}", out.log_partition, exact.log_partition);
+            prop_assert!(out.bound + 1e-9 >= err, "bound {} < true error {err}", out.bound);
+            if out.converged { prop_assert!(err <= eps + 1e-9); }
+            for point in &out.trace {
+                let e = exact.log_partition - point.log_partition;
+                prop_assert!(point.bound + 1e-9 >= e, "trace bound {} < error {e}", point.bound);
+            }
+        }
+        let beamed = settings.beam(beam).validate().unwrap().run(&guided, &theta).unwrap();
+        let err = exact.log_partition - beamed.log_partition;
+        prop_assert!(beamed.bound + 1e-9 >= err, "beam bound {} < true error {err}", beamed.bound);
+        if beamed.converged { prop_assert!(err <= eps + 1e-9); }
+    }
+}
+
+#[test]
+fn divergent_graph_is_an_error_not_nan() {
+    // A self-loop with negative cost: every extra lap multiplies the mass by e^{1}.
+    let graph = ExplicitGraph::builder(2, 1).edge(0, 0, &[-1.0]).edge(0, 1, &[1.0]).build(0, &[1]).unwrap();
+    let engine = SoftStarParams::new(1e-6).unguided().validate().unwrap();
+    match engine.run(&graph, &[1.0]) {
+        Err(Error::Divergent { .. }) => {}
+        other => panic!("expected Divergent, got {other:?}"),
+    }
+}
+
+#[test]
+fn unreachable_goal_is_an_error() {
+    let graph = ExplicitGraph::builder(3, 1).edge(0, 1, &[1.0]).edge(1, 0, &[1.0]).build(0, &[2]).unwrap();
+    let engine = SoftStarParams::new(1e-6).unguided().validate().unwrap();
+    match engine.run(&graph, &[1.0]) {
+        Err(Error::GoalUnreachable { start }) => assert_eq!(start, "0"),
+        other => panic!("expected GoalUnreachable, got {other:?}"),
+    }
+}
+
+#[test]
+fn bad_parameters_and_theta_are_typed_errors() {
+    assert!(matches!(SoftStarParams::new(0.0).validate(), Err(Error::InvalidParameter { name: "epsilon", .. })));
+    assert!(matches!(SoftStarParams::new(f64::NAN).validate(), Err(Error::InvalidParameter { .. })));
+    assert!(matches!(SoftStarParams::new(1e-3).beam(0).validate(), Err(Error::InvalidParameter { name: "beam_width", .. })));
+    let graph = ExplicitGraph::builder(2, 1).edge(0, 1, &[1.0]).build(0, &[1]).unwrap();
+    let engine = SoftStarParams::new(1e-3).validate().unwrap();
+    assert!(matches!(engine.run(&graph, &[f64::NAN]), Err(Error::NonFinite { .. })));
+}

@@ -1,0 +1,113 @@
+//! The experiment registry: every experiment `reproduce-paper` can run, and what they share.
+
+mod synthetic;
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Result, bail};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+
+/// What every experiment gets: the run mode, where to write and read, and the progress display.
+pub struct Context {
+    /// `--quick`: small instances and short time caps.
+    pub quick: bool,
+    /// Output directory (exists).
+    pub out_dir: PathBuf,
+    /// Dataset root (may not exist; experiments that need data report what is missing).
+    #[allow(dead_code, reason = "used by the dataset experiments, not by the synthetic one")]
+    pub datasets_dir: PathBuf,
+    /// Shared progress display; add bars with [`Context::spinner`] / [`Context::bar`].
+    pub progress: MultiProgress,
+}
+
+impl Context {
+    /// A context with a fresh progress display.
+    pub fn new(quick: bool, out_dir: PathBuf, datasets_dir: PathBuf) -> Self {
+        Self { quick, out_dir, datasets_dir, progress: MultiProgress::new() }
+    }
+
+    /// A ticking spinner with elapsed time, for phases of unknown length.
+    pub fn spinner(&self, message: impl Into<String>) -> ProgressBar {
+        let style = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_spinner());
+        let pb = self.progress.add(ProgressBar::new_spinner().with_style(style));
+        pb.set_message(message.into());
+        pb.enable_steady_tick(Duration::from_millis(200));
+        pb
+    }
+
+    /// A bar of `len` steps.
+    pub fn bar(&self, len: u64, message: impl Into<String>) -> ProgressBar {
+        let style = ProgressStyle::with_template("[{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
+        let pb = self.progress.add(ProgressBar::new(len).with_style(style));
+        pb.set_message(message.into());
+        pb
+    }
+
+    /// Prints a line above the progress bars (on stderr when they are hidden, e.g. in CI).
+    pub fn log(&self, line: impl AsRef<str>) {
+        if self.progress.is_hidden() || self.progress.println(line.as_ref()).is_err() {
+            eprintln!("{}", line.as_ref());
+        }
+    }
+}
+
+/// What an experiment produced.
+#[derive(Debug)]
+pub struct ExperimentReport {
+    /// Its section of `report.md` (Markdown, starting with a `##` heading).
+    pub markdown: String,
+    /// Machine-readable numbers, written to `DIR/<name>.json`.
+    pub json: serde_json::Value,
+    /// Figure files written (inside the output directory).
+    pub figures: Vec<PathBuf>,
+}
+
+/// One reproducible experiment.
+pub trait Experiment {
+    /// Short name, used by `--only` and for `DIR/<name>.json`.
+    fn name(&self) -> &'static str;
+    /// One line describing what the experiment reproduces.
+    fn description(&self) -> &'static str;
+    /// Runs the experiment.
+    fn run(&self, ctx: &Context) -> Result<ExperimentReport>;
+}
+
+/// Every experiment, in report order.
+pub fn registry() -> Vec<Box<dyn Experiment>> {
+    vec![Box::new(synthetic::Synthetic)]
+}
+
+/// The experiments named by `--only` (all of them when `only` is empty), in registry order.
+pub fn select<'a>(registry: &'a [Box<dyn Experiment>], only: &[String]) -> Result<Vec<&'a dyn Experiment>> {
+    let unknown: Vec<&str> =
+        only.iter().map(String::as_str).filter(|name| !registry.iter().any(|e| e.name() == *name)).collect();
+    if !unknown.is_empty() {
+        let available: Vec<String> =
+            registry.iter().map(|e| format!("  {:<12} {}", e.name(), e.description())).collect();
+        bail!("unknown experiment(s): {}\navailable experiments:\n{}", unknown.join(", "), available.join("\n"));
+    }
+    Ok(registry
+        .iter()
+        .filter(|e| only.is_empty() || only.iter().any(|n| n == e.name()))
+        .map(AsRef::as_ref)
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn selects_by_name_and_rejects_unknown() {
+        let reg = registry();
+        assert_eq!(select(&reg, &[]).expect("all").len(), reg.len());
+        let one = select(&reg, &["synthetic".to_owned()]).expect("known");
+        assert_eq!(one.len(), 1);
+        let Err(err) = select(&reg, &["nope".to_owned()]) else { panic!("unknown name accepted") };
+        let err = err.to_string();
+        assert!(err.contains("nope") && err.contains("synthetic"), "{err}");
+    }
+}
