@@ -47,10 +47,16 @@ fn workspace_root() -> PathBuf {
 }
 
 /// Takes the value of `--flag VALUE` or `--flag=VALUE`.
-fn flag_value(flag: &str, inline: Option<&str>, rest: &mut impl Iterator<Item = String>) -> Result<String> {
+fn flag_value(
+    flag: &str,
+    inline: Option<&str>,
+    rest: &mut impl Iterator<Item = String>,
+) -> Result<String> {
     match inline {
         Some(v) => Ok(v.to_owned()),
-        None => rest.next().with_context(|| format!("`{flag}` needs a value (see `cargo xtask --help`)")),
+        None => rest
+            .next()
+            .with_context(|| format!("`{flag}` needs a value (see `cargo xtask --help`)")),
     }
 }
 
@@ -67,11 +73,20 @@ fn parse_reproduce(args: impl IntoIterator<Item = String>) -> Result<Option<Repr
             "--quick" => out.quick = true,
             "--only" => {
                 let v = flag_value(&name, inline.as_deref(), &mut it)?;
-                out.only.extend(v.split(',').map(str::trim).filter(|s| !s.is_empty()).map(str::to_owned));
+                out.only.extend(
+                    v.split(',')
+                        .map(str::trim)
+                        .filter(|s| !s.is_empty())
+                        .map(str::to_owned),
+                );
             }
             "--out" => out.out = Some(flag_value(&name, inline.as_deref(), &mut it)?.into()),
-            "--datasets" => out.datasets = Some(flag_value(&name, inline.as_deref(), &mut it)?.into()),
-            other => bail!("unknown argument `{other}` for reproduce-paper (see `cargo xtask --help`)"),
+            "--datasets" => {
+                out.datasets = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
+            }
+            other => {
+                bail!("unknown argument `{other}` for reproduce-paper (see `cargo xtask --help`)")
+            }
         }
     }
     Ok(Some(out))
@@ -88,14 +103,19 @@ fn resolve_datasets(flag: Option<PathBuf>) -> PathBuf {
     }
     let root = workspace_root();
     let shared = root.join("..").join("shared").join("datasets");
-    if shared.is_dir() { shared.canonicalize().unwrap_or(shared) } else { root.join("datasets") }
+    if shared.is_dir() {
+        shared.canonicalize().unwrap_or(shared)
+    } else {
+        root.join("datasets")
+    }
 }
 
 fn reproduce_paper(args: ReproduceArgs) -> Result<bool> {
     let registry = experiments::registry();
     let selected = experiments::select(&registry, &args.only)?;
     let out_dir = args.out.unwrap_or_else(|| workspace_root().join("results"));
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("creating output directory {}", out_dir.display()))?;
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("creating output directory {}", out_dir.display()))?;
     let ctx = Context::new(args.quick, out_dir, resolve_datasets(args.datasets));
     report::run_all(&ctx, &selected)
 }
@@ -119,7 +139,9 @@ fn run() -> Result<bool> {
             print!("{USAGE}");
             Ok(true)
         }
-        other => bail!("unknown command `{other}`; available: reproduce-paper (see `cargo xtask --help`)"),
+        other => bail!(
+            "unknown command `{other}`; available: reproduce-paper (see `cargo xtask --help`)"
+        ),
     }
 }
 
@@ -144,9 +166,16 @@ mod tests {
 
     #[test]
     fn parses_flags() {
-        let a = parse(&["--quick", "--only", "synthetic, other", "--out=x", "--datasets", "d"])
-            .expect("valid")
-            .expect("not help");
+        let a = parse(&[
+            "--quick",
+            "--only",
+            "synthetic, other",
+            "--out=x",
+            "--datasets",
+            "d",
+        ])
+        .expect("valid")
+        .expect("not help");
         assert!(a.quick);
         assert_eq!(a.only, ["synthetic", "other"]);
         assert_eq!(a.out, Some(PathBuf::from("x")));

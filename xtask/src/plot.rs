@@ -49,7 +49,9 @@ const COLOURS: [RGBColor; 10] = [
 
 /// Data range of the kept values, padded; for log axes, spanning whole decades.
 fn axis_range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
     if lo > hi {
         return None;
     }
@@ -71,7 +73,12 @@ impl LineChart {
         s.points
             .iter()
             .copied()
-            .filter(|&(x, y)| x.is_finite() && y.is_finite() && (!self.log_x || x > 0.0) && (!self.log_y || y > 0.0))
+            .filter(|&(x, y)| {
+                x.is_finite()
+                    && y.is_finite()
+                    && (!self.log_x || x > 0.0)
+                    && (!self.log_y || y > 0.0)
+            })
             .collect()
     }
 
@@ -80,14 +87,22 @@ impl LineChart {
         let kept: Vec<Vec<(f64, f64)>> = self.series.iter().map(|s| self.kept(s)).collect();
         let xs = || kept.iter().flatten().map(|p| p.0);
         let ys = || kept.iter().flatten().map(|p| p.1);
-        let (Some((x0, x1)), Some((y0, y1))) = (axis_range(xs(), self.log_x), axis_range(ys(), self.log_y)) else {
+        let (Some((x0, x1)), Some((y0, y1))) =
+            (axis_range(xs(), self.log_x), axis_range(ys(), self.log_y))
+        else {
             bail!("chart `{}` has no drawable points", self.title);
         };
         match (self.log_x, self.log_y) {
             (false, false) => self.draw(path, size, &kept, x0..x1, y0..y1),
             (true, false) => self.draw(path, size, &kept, (x0..x1).log_scale(), y0..y1),
             (false, true) => self.draw(path, size, &kept, x0..x1, (y0..y1).log_scale()),
-            (true, true) => self.draw(path, size, &kept, (x0..x1).log_scale(), (y0..y1).log_scale()),
+            (true, true) => self.draw(
+                path,
+                size,
+                &kept,
+                (x0..x1).log_scale(),
+                (y0..y1).log_scale(),
+            ),
         }
         .map_err(|e| anyhow!("drawing {}: {e}", path.display()))
     }
@@ -169,18 +184,33 @@ mod tests {
             log_x,
             log_y,
             series: vec![
-                Series { name: "a".into(), points: vec![(0.0, 1.0), (1.0, 1e-3), (2.0, 1e-6)] },
-                Series { name: "b".into(), points: vec![(0.5, 0.0), (1.5, 2.0)] },
+                Series {
+                    name: "a".into(),
+                    points: vec![(0.0, 1.0), (1.0, 1e-3), (2.0, 1e-6)],
+                },
+                Series {
+                    name: "b".into(),
+                    points: vec![(0.5, 0.0), (1.5, 2.0)],
+                },
             ],
         };
-        for (i, (lx, ly)) in [(false, false), (false, true), (true, true)].into_iter().enumerate() {
+        for (i, (lx, ly)) in [(false, false), (false, true), (true, true)]
+            .into_iter()
+            .enumerate()
+        {
             let path = dir.join(format!("c{i}.svg"));
             chart(lx, ly).write_svg(&path, (640, 400)).expect("drawn");
             let svg = std::fs::read_to_string(&path).expect("written");
             assert!(svg.starts_with("<svg"), "not an SVG");
-            assert!(svg.contains("\na\n</text>") && svg.contains("\nb\n</text>"), "legend labels missing");
+            assert!(
+                svg.contains("\na\n</text>") && svg.contains("\nb\n</text>"),
+                "legend labels missing"
+            );
         }
-        let empty = LineChart { series: vec![], ..chart(false, true) };
+        let empty = LineChart {
+            series: vec![],
+            ..chart(false, true)
+        };
         assert!(empty.write_svg(&dir.join("e.svg"), (100, 100)).is_err());
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -47,12 +47,31 @@ pub fn fmt_num(x: f64) -> String {
         return format!("{x}");
     }
     let a = x.abs();
-    if (1e-3..1e5).contains(&a) { format!("{x:.4}") } else { format!("{x:.2e}") }
+    if (1e-3..1e5).contains(&a) {
+        format!("{x:.4}")
+    } else {
+        format!("{x:.2e}")
+    }
+}
+
+/// An integer with thousands separators: `3,998,000`.
+pub fn fmt_count(n: u64) -> String {
+    let digits = n.to_string();
+    let mut out = String::with_capacity(digits.len() + digits.len() / 3);
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
 }
 
 /// Today's UTC date and time, `YYYY-MM-DD HH:MM UTC` (no date crate needed).
 fn utc_now() -> String {
-    let secs = SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
     let days = i64::try_from(secs / 86_400).unwrap_or(0);
     let rem = secs % 86_400;
     // Howard Hinnant's civil_from_days.
@@ -65,7 +84,11 @@ fn utc_now() -> String {
     let day = doy - (153 * mp + 2) / 5 + 1;
     let month = if mp < 10 { mp + 3 } else { mp - 9 };
     let year = yoe + era * 400 + i64::from(month <= 2);
-    format!("{year:04}-{month:02}-{day:02} {:02}:{:02} UTC", rem / 3600, (rem % 3600) / 60)
+    format!(
+        "{year:04}-{month:02}-{day:02} {:02}:{:02} UTC",
+        rem / 3600,
+        (rem % 3600) / 60
+    )
 }
 
 /// `git rev-parse` of the workspace, with a note when the tree has uncommitted changes.
@@ -82,8 +105,13 @@ fn git_commit(root: &Path) -> String {
     };
     match run(&["rev-parse", "--short=12", "HEAD"]) {
         Some(hash) if !hash.is_empty() => {
-            let dirty = run(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
-            if dirty { format!("`{hash}` (with uncommitted changes)") } else { format!("`{hash}`") }
+            let dirty = run(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            if dirty {
+                format!("`{hash}` (with uncommitted changes)")
+            } else {
+                format!("`{hash}`")
+            }
         }
         _ => "unknown (not a git checkout)".to_owned(),
     }
@@ -93,7 +121,10 @@ fn git_commit(root: &Path) -> String {
 fn machine() -> String {
     let cpus = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let model = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|s| {
-        s.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split_once(':')).map(|(_, v)| v.trim().to_owned())
+        s.lines()
+            .find(|l| l.starts_with("model name"))
+            .and_then(|l| l.split_once(':'))
+            .map(|(_, v)| v.trim().to_owned())
     });
     let mem_gib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| {
         s.lines()
@@ -123,16 +154,25 @@ fn header(ctx: &Context, names: &[&str]) -> String {
     } else {
         "full"
     };
-    let about = thesis_numbers().get("_about").and_then(Value::as_str).unwrap_or("");
+    let about = thesis_numbers()
+        .get("_about")
+        .and_then(Value::as_str)
+        .unwrap_or("");
     let mut h = String::new();
-    let _ = writeln!(h, "# Reproduction report: Methods in Large Scale Inverse Optimal Control\n");
+    let _ = writeln!(
+        h,
+        "# Reproduction report: Methods in Large Scale Inverse Optimal Control\n"
+    );
     let _ = writeln!(h, "- Date: {}", utc_now());
     let _ = writeln!(h, "- Commit: {}", git_commit(&root));
     let _ = writeln!(h, "- Machine: {}", machine());
     let _ = writeln!(h, "- Mode: {mode}");
     let _ = writeln!(h, "- Experiments: {}", names.join(", "));
     let _ = writeln!(h, "- Dataset root: `{}`", ctx.datasets_dir.display());
-    let _ = writeln!(h, "\nThesis numbers come from `xtask/data/thesis-numbers.json`. {about}\n");
+    let _ = writeln!(
+        h,
+        "\nThesis numbers come from `xtask/data/thesis-numbers.json`. {about}\n"
+    );
     h
 }
 
@@ -150,8 +190,10 @@ pub fn run_all(ctx: &Context, selected: &[&dyn Experiment]) -> Result<bool> {
         match exp.run(ctx) {
             Ok(out) => {
                 let path = ctx.out_dir.join(format!("{}.json", exp.name()));
-                let text = serde_json::to_string_pretty(&out.json).context("serializing results")?;
-                std::fs::write(&path, text + "\n").with_context(|| format!("writing {}", path.display()))?;
+                let text =
+                    serde_json::to_string_pretty(&out.json).context("serializing results")?;
+                std::fs::write(&path, text + "\n")
+                    .with_context(|| format!("writing {}", path.display()))?;
                 report.push_str(out.markdown.trim_end());
                 let _ = writeln!(
                     report,
@@ -170,7 +212,11 @@ pub fn run_all(ctx: &Context, selected: &[&dyn Experiment]) -> Result<bool> {
                     },
                     fmt_seconds(started.elapsed().as_secs_f64())
                 );
-                ctx.log(format!("{}: done in {}", exp.name(), fmt_seconds(started.elapsed().as_secs_f64())));
+                ctx.log(format!(
+                    "{}: done in {}",
+                    exp.name(),
+                    fmt_seconds(started.elapsed().as_secs_f64())
+                ));
             }
             Err(e) => {
                 all_ok = false;
@@ -203,6 +249,9 @@ mod tests {
         assert_eq!(fmt_seconds(3.0), "3.00 s");
         assert_eq!(fmt_seconds(600.0), "10.0 min");
         assert_eq!(fmt_num(1.5e-7), "1.50e-7");
+        assert_eq!(fmt_count(3_998_000), "3,998,000");
+        assert_eq!(fmt_count(999), "999");
+        assert_eq!(fmt_count(0), "0");
         assert!(utc_now().ends_with("UTC"));
     }
 }

@@ -31,12 +31,14 @@ impl<S: Copy + Eq + std::fmt::Debug> Demonstration<S> {
         for (t, pair) in states.windows(2).enumerate() {
             buf.clear();
             graph.successors(&pair[0], &mut buf);
-            let action = buf.iter().find(|tr| tr.next == pair[1]).map(|tr| tr.action).ok_or_else(|| {
-                Error::InvalidDemonstration {
+            let action = buf
+                .iter()
+                .find(|tr| tr.next == pair[1])
+                .map(|tr| tr.action)
+                .ok_or_else(|| Error::InvalidDemonstration {
                     step: t,
                     reason: format!("no transition from {:?} to {:?}", pair[0], pair[1]),
-                }
-            })?;
+                })?;
             actions.push(action);
         }
         Ok(Self { states, actions })
@@ -53,13 +55,21 @@ impl<S: Copy + Eq + std::fmt::Debug> Demonstration<S> {
         if self.states.len() != self.actions.len() + 1 {
             return Err(Error::InvalidDemonstration {
                 step: 0,
-                reason: format!("{} states but {} actions", self.states.len(), self.actions.len()),
+                reason: format!(
+                    "{} states but {} actions",
+                    self.states.len(),
+                    self.actions.len()
+                ),
             });
         }
         if self.states[0] != graph.start() {
             return Err(Error::InvalidDemonstration {
                 step: 0,
-                reason: format!("starts at {:?}, not at the start state {:?}", self.states[0], graph.start()),
+                reason: format!(
+                    "starts at {:?}, not at the start state {:?}",
+                    self.states[0],
+                    graph.start()
+                ),
             });
         }
         let last = self.states.len() - 1;
@@ -72,11 +82,17 @@ impl<S: Copy + Eq + std::fmt::Debug> Demonstration<S> {
         let mut buf = Vec::new();
         for t in 0..self.actions.len() {
             if t > 0 && graph.is_goal(&self.states[t]) {
-                return Err(Error::InvalidDemonstration { step: t, reason: "passes through a goal state, which is terminal".into() });
+                return Err(Error::InvalidDemonstration {
+                    step: t,
+                    reason: "passes through a goal state, which is terminal".into(),
+                });
             }
             buf.clear();
             graph.successors(&self.states[t], &mut buf);
-            if !buf.iter().any(|tr| tr.action == self.actions[t] && tr.next == self.states[t + 1]) {
+            if !buf
+                .iter()
+                .any(|tr| tr.action == self.actions[t] && tr.next == self.states[t + 1])
+            {
                 return Err(Error::InvalidDemonstration {
                     step: t,
                     reason: format!(

@@ -11,7 +11,9 @@ pub enum Error {
     },
     /// The partition function diverges (thesis ch. 4, regimes 1 and 2): the soft adjacency
     /// matrix of the part of the graph between start and goal has spectral radius >= 1.
-    #[error("the path distribution diverges: spectral radius of the soft adjacency is {spectral_radius:.6} (>= 1); {detail}")]
+    #[error(
+        "the path distribution diverges: spectral radius of the soft adjacency is {spectral_radius:.6} (>= 1); {detail}"
+    )]
     Divergent {
         /// Estimated spectral radius (`+inf` if unknown).
         spectral_radius: f64,
@@ -56,7 +58,9 @@ pub enum Error {
         limit: usize,
     },
     /// An iterative method did not converge.
-    #[error("{method} did not converge after {iterations} iterations (last change {last_change:e})")]
+    #[error(
+        "{method} did not converge after {iterations} iterations (last change {last_change:e})"
+    )]
     NotConverged {
         /// Which method.
         method: &'static str,
@@ -112,7 +116,9 @@ pub enum Error {
         example: usize,
     },
     /// The learner could not take a finite step even after stepping back and shrinking it.
-    #[error("learning diverged at epoch {epoch}, batch {batch} after {retries} step-backs: {source}")]
+    #[error(
+        "learning diverged at epoch {epoch}, batch {batch} after {retries} step-backs: {source}"
+    )]
     LearningDiverged {
         /// Epoch (0-based) of the failed step.
         epoch: usize,

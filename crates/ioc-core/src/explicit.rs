@@ -98,7 +98,11 @@ impl ExplicitGraphBuilder {
         self.features.extend_from_slice(features);
         let o0 = self.outcomes.len();
         self.outcomes.extend_from_slice(outcomes);
-        self.actions.push(PendingAction { from, features: f0..self.features.len(), outcomes: o0..self.outcomes.len() });
+        self.actions.push(PendingAction {
+            from,
+            features: f0..self.features.len(),
+            outcomes: o0..self.outcomes.len(),
+        });
         self
     }
 
@@ -130,7 +134,9 @@ impl ExplicitGraphBuilder {
             return malformed(format!("{n} nodes do not fit 32-bit node indices"));
         }
         if start as usize >= n {
-            return malformed(format!("start node {start} is out of range (the graph has {n} nodes)"));
+            return malformed(format!(
+                "start node {start} is out of range (the graph has {n} nodes)"
+            ));
         }
         if goals.is_empty() {
             return malformed("no goal nodes were given".into());
@@ -139,7 +145,9 @@ impl ExplicitGraphBuilder {
         let mut goal_list = Vec::with_capacity(goals.len());
         for &g in goals {
             if g as usize >= n {
-                return malformed(format!("goal node {g} is out of range (the graph has {n} nodes)"));
+                return malformed(format!(
+                    "goal node {g} is out of range (the graph has {n} nodes)"
+                ));
             }
             if !goal_flags[g as usize] {
                 goal_flags[g as usize] = true;
@@ -149,44 +157,8 @@ impl ExplicitGraphBuilder {
 
         let mut per_node = vec![0usize; n];
         for (index, pending) in self.actions.iter().enumerate() {
-            let from = pending.from;
-            if from as usize >= n {
-                return malformed(format!(
-                    "action #{index} (in the order added) starts at node {from}, which is out of range (the graph has {n} nodes)"
-                ));
-            }
-            let local = per_node[from as usize];
-            let name = format!("action {local} of node {from} (#{index} in the order added)");
-            if goal_flags[from as usize] {
-                return malformed(format!("{name}: node {from} is a goal, and goal states are terminal"));
-            }
-            let features = &self.features[pending.features.clone()];
-            if features.len() != k {
-                return malformed(format!("{name}: has {} features, expected {k}", features.len()));
-            }
-            if let Some((i, x)) = features.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-                return malformed(format!("{name}: feature {i} is {x}, not finite"));
-            }
-            let outcomes = &self.outcomes[pending.outcomes.clone()];
-            if outcomes.is_empty() {
-                return malformed(format!("{name}: has no outcomes"));
-            }
-            let mut total = 0.0;
-            for &(to, p) in outcomes {
-                if to as usize >= n {
-                    return malformed(format!(
-                        "{name}: outcome node {to} is out of range (the graph has {n} nodes)"
-                    ));
-                }
-                if !(p > 0.0 && p <= 1.0) {
-                    return malformed(format!("{name}: probability {p} of the outcome to node {to} is not in (0, 1]"));
-                }
-                total += p;
-            }
-            if (total - 1.0).abs() > PROBABILITY_SUM_TOLERANCE {
-                return malformed(format!("{name}: outcome probabilities sum to {total}, not 1"));
-            }
-            per_node[from as usize] += 1;
+            self.check_action(index, pending, &per_node, &goal_flags)?;
+            per_node[pending.from as usize] += 1;
         }
 
         // Actions grouped by source node (stable, so local ids follow the order added).
@@ -222,7 +194,10 @@ impl ExplicitGraphBuilder {
                 graph.add_edge(
                     NodeIndex::new(pending.from as usize),
                     NodeIndex::new(to as usize),
-                    Outcome { action: local_ids[i], log_prob: p.ln() },
+                    Outcome {
+                        action: local_ids[i],
+                        log_prob: p.ln(),
+                    },
                 );
             }
         }
@@ -238,6 +213,69 @@ impl ExplicitGraphBuilder {
             cost_to_go_bound: None,
             cost_from_start_bound: None,
         })
+    }
+}
+
+impl ExplicitGraphBuilder {
+    /// Validates action `index` (see [`build`](Self::build)); `per_node` counts the actions of
+    /// each node before it.
+    fn check_action(
+        &self,
+        index: usize,
+        pending: &PendingAction,
+        per_node: &[usize],
+        goal_flags: &[bool],
+    ) -> Result<()> {
+        let n = self.num_nodes;
+        let k = self.num_features;
+        let malformed = |what: String| Err(Error::MalformedGraph { what });
+        let from = pending.from;
+        if from as usize >= n {
+            return malformed(format!(
+                "action #{index} (in the order added) starts at node {from}, which is out of range (the graph has {n} nodes)"
+            ));
+        }
+        let local = per_node[from as usize];
+        let name = format!("action {local} of node {from} (#{index} in the order added)");
+        if goal_flags[from as usize] {
+            return malformed(format!(
+                "{name}: node {from} is a goal, and goal states are terminal"
+            ));
+        }
+        let features = &self.features[pending.features.clone()];
+        if features.len() != k {
+            return malformed(format!(
+                "{name}: has {} features, expected {k}",
+                features.len()
+            ));
+        }
+        if let Some((i, x)) = features.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return malformed(format!("{name}: feature {i} is {x}, not finite"));
+        }
+        let outcomes = &self.outcomes[pending.outcomes.clone()];
+        if outcomes.is_empty() {
+            return malformed(format!("{name}: has no outcomes"));
+        }
+        let mut total = 0.0;
+        for &(to, p) in outcomes {
+            if to as usize >= n {
+                return malformed(format!(
+                    "{name}: outcome node {to} is out of range (the graph has {n} nodes)"
+                ));
+            }
+            if !(p > 0.0 && p <= 1.0) {
+                return malformed(format!(
+                    "{name}: probability {p} of the outcome to node {to} is not in (0, 1]"
+                ));
+            }
+            total += p;
+        }
+        if (total - 1.0).abs() > PROBABILITY_SUM_TOLERANCE {
+            return malformed(format!(
+                "{name}: outcome probabilities sum to {total}, not 1"
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -277,8 +315,15 @@ impl ExplicitGraph {
                 reason: format!("has {} entries for {} nodes", bound.len(), self.num_nodes()),
             });
         }
-        if let Some((i, x)) = bound.iter().enumerate().find(|(_, x)| x.is_nan() || **x == f64::INFINITY) {
-            return Err(Error::InvalidParameter { name, reason: format!("entry {i} is {x}") });
+        if let Some((i, x)) = bound
+            .iter()
+            .enumerate()
+            .find(|(_, x)| x.is_nan() || **x == f64::INFINITY)
+        {
+            return Err(Error::InvalidParameter {
+                name,
+                reason: format!("entry {i} is {x}"),
+            });
         }
         Ok(bound)
     }
@@ -293,7 +338,11 @@ impl ExplicitGraph {
     #[must_use]
     pub fn num_actions(&self, s: u32) -> usize {
         let s = s as usize;
-        if s + 1 < self.action_offset.len() { self.action_offset[s + 1] - self.action_offset[s] } else { 0 }
+        if s + 1 < self.action_offset.len() {
+            self.action_offset[s + 1] - self.action_offset[s]
+        } else {
+            0
+        }
     }
 
     /// Total number of actions.
@@ -329,7 +378,8 @@ impl ExplicitGraph {
     }
 
     fn global_action(&self, s: u32, action: ActionId) -> Option<usize> {
-        (usize::try_from(action).ok()? < self.num_actions(s)).then(|| self.action_offset[s as usize] + action as usize)
+        (usize::try_from(action).ok()? < self.num_actions(s))
+            .then(|| self.action_offset[s as usize] + action as usize)
     }
 }
 
@@ -347,11 +397,15 @@ impl Successors for ExplicitGraph {
     /// Lists actions in increasing id order, each action's outcomes in the order given.
     /// Out-of-range nodes have no successors.
     fn successors(&self, s: &u32, out: &mut Vec<Transition<u32>>) {
-        out.extend(self.graph.edges(NodeIndex::new(*s as usize)).map(|e| Transition {
-            action: e.weight().action,
-            next: e.target().index() as u32,
-            log_prob: e.weight().log_prob,
-        }));
+        out.extend(
+            self.graph
+                .edges(NodeIndex::new(*s as usize))
+                .map(|e| Transition {
+                    action: e.weight().action,
+                    next: e.target().index() as u32,
+                    log_prob: e.weight().log_prob,
+                }),
+        );
     }
 }
 
@@ -363,11 +417,15 @@ impl Predecessors for ExplicitGraph {
         self.goals[0]
     }
     fn predecessors(&self, s: &u32, out: &mut Vec<Transition<u32>>) {
-        out.extend(self.graph.edges_directed(NodeIndex::new(*s as usize), Direction::Incoming).map(|e| Transition {
-            action: e.weight().action,
-            next: e.source().index() as u32,
-            log_prob: e.weight().log_prob,
-        }));
+        out.extend(
+            self.graph
+                .edges_directed(NodeIndex::new(*s as usize), Direction::Incoming)
+                .map(|e| Transition {
+                    action: e.weight().action,
+                    next: e.source().index() as u32,
+                    log_prob: e.weight().log_prob,
+                }),
+        );
     }
 }
 
@@ -378,16 +436,19 @@ impl TransitionFeatures for ExplicitGraph {
     /// Copies the stored features; for an action that does not exist (never produced by
     /// [`successors`](Successors::successors)) it writes zeros.
     fn features(&self, s: &u32, action: ActionId, out: &mut [f64]) {
-        match self.action_features(*s, action) {
-            Some(f) => out[..f.len()].copy_from_slice(f),
-            None => {
-                debug_assert!(false, "features of a nonexistent action {action} of node {s}");
-                out.iter_mut().for_each(|x| *x = 0.0);
-            }
+        if let Some(f) = self.action_features(*s, action) {
+            out[..f.len()].copy_from_slice(f);
+        } else {
+            debug_assert!(
+                false,
+                "features of a nonexistent action {action} of node {s}"
+            );
+            out.fill(0.0);
         }
     }
     fn cost(&self, s: &u32, action: ActionId, theta: &[f64]) -> f64 {
-        self.action_features(*s, action).map_or(0.0, |f| dot(theta, f))
+        self.action_features(*s, action)
+            .map_or(0.0, |f| dot(theta, f))
     }
 }
 
@@ -395,7 +456,10 @@ impl CostToGoBound for ExplicitGraph {
     /// The bound set by [`ExplicitGraph::with_heuristic`], else `-inf` (always admissible).
     /// `theta` is ignored.
     fn cost_to_go_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
-        self.cost_to_go_bound.as_ref().and_then(|h| h.get(*s as usize).copied()).unwrap_or(f64::NEG_INFINITY)
+        self.cost_to_go_bound
+            .as_ref()
+            .and_then(|h| h.get(*s as usize).copied())
+            .unwrap_or(f64::NEG_INFINITY)
     }
 }
 
@@ -403,7 +467,10 @@ impl CostFromStartBound for ExplicitGraph {
     /// The bound set by [`ExplicitGraph::with_start_bound`], else `-inf` (always admissible).
     /// `theta` is ignored.
     fn cost_from_start_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
-        self.cost_from_start_bound.as_ref().and_then(|d| d.get(*s as usize).copied()).unwrap_or(f64::NEG_INFINITY)
+        self.cost_from_start_bound
+            .as_ref()
+            .and_then(|d| d.get(*s as usize).copied())
+            .unwrap_or(f64::NEG_INFINITY)
     }
 }
 
@@ -432,7 +499,15 @@ pub struct RandomGraphParams {
 
 impl Default for RandomGraphParams {
     fn default() -> Self {
-        Self { nodes: 20, out_degree: 3, num_features: 3, stochastic: false, goals: 1, dead_ends: false, margin: 0.25 }
+        Self {
+            nodes: 20,
+            out_degree: 3,
+            num_features: 3,
+            stochastic: false,
+            goals: 1,
+            dead_ends: false,
+            margin: 0.25,
+        }
     }
 }
 
@@ -468,7 +543,7 @@ impl RandomGraphParams {
     }
 }
 
-/// A seeded random [`ExplicitGraph`] (ChaCha8; the same seed and parameters give the same graph).
+/// A seeded random [`ExplicitGraph`] (`ChaCha8`; the same seed and parameters give the same graph).
 ///
 /// Node 0 is the start and the last `goals` nodes are the goals. A deterministic chain edge
 /// links each chain node to the next one up to the first goal, so a goal is always reachable
@@ -476,7 +551,7 @@ impl RandomGraphParams {
 /// chain). Every non-goal node also gets `out_degree` random actions to uniformly random nodes
 /// (self-loops and back edges included, so the graph has cycles). Features are nonnegative;
 /// pair the graph with [`RandomGraphParams::convergent_theta`] for a finite partition function.
-/// Cost: O(nodes * out_degree).
+/// Cost: `O(nodes * out_degree)`.
 #[must_use]
 pub fn random_graph(seed: u64, params: RandomGraphParams) -> ExplicitGraph {
     let p = params.clamped();
@@ -496,14 +571,20 @@ pub fn random_graph(seed: u64, params: RandomGraphParams) -> ExplicitGraph {
     let mut outcomes: Vec<(u32, f64)> = Vec::with_capacity(3);
     for s in 0..first_goal {
         if on_chain(s) {
-            let next = (s + 1..first_goal).find(|&t| on_chain(t)).unwrap_or(first_goal);
+            let next = (s + 1..first_goal)
+                .find(|&t| on_chain(t))
+                .unwrap_or(first_goal);
             draw_features(&mut rng, &mut features);
             builder = builder.edge(s, next, &features);
         }
         for _ in 0..p.out_degree {
             draw_features(&mut rng, &mut features);
             outcomes.clear();
-            let count = if p.stochastic { rng.random_range(1..=3usize) } else { 1 };
+            let count = if p.stochastic {
+                rng.random_range(1..=3usize)
+            } else {
+                1
+            };
             let weights: Vec<f64> = (0..count).map(|_| 0.1 + rng.random::<f64>()).collect();
             let total: f64 = weights.iter().sum();
             for w in weights {
@@ -515,7 +596,9 @@ pub fn random_graph(seed: u64, params: RandomGraphParams) -> ExplicitGraph {
     let goals: Vec<u32> = (first_goal..n).collect();
     // Valid by construction: all nodes are in range, goals have no actions, probabilities are
     // positive and normalised.
-    builder.build(0, &goals).expect("random graphs are valid by construction")
+    builder
+        .build(0, &goals)
+        .expect("random graphs are valid by construction")
 }
 
 #[cfg(test)]
@@ -530,6 +613,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::float_cmp)] // stored values are copied exactly
     fn builds_and_answers_queries() -> Result<()> {
         let g = ExplicitGraph::builder(4, 2)
             .edge(0, 1, &[1.0, 0.0])
@@ -560,7 +644,9 @@ mod tests {
         assert_eq!(f, [0.5, 2.0]);
         assert!((g.cost(&0, 1, &[2.0, 1.0]) - 3.0).abs() < 1e-15);
         assert_eq!(g.cost_to_go_bound(&0, &[1.0, 1.0]), f64::NEG_INFINITY);
-        let g = g.with_heuristic(vec![0.5, 1.0, 2.0, 0.0])?.with_start_bound(vec![0.0, 1.0, 1.0, 2.0])?;
+        let g = g
+            .with_heuristic(vec![0.5, 1.0, 2.0, 0.0])?
+            .with_start_bound(vec![0.0, 1.0, 1.0, 2.0])?;
         assert!((g.cost_to_go_bound(&2, &[]) - 2.0).abs() < f64::EPSILON);
         assert!((g.cost_from_start_bound(&3, &[]) - 2.0).abs() < f64::EPSILON);
         assert!(g.clone().with_heuristic(vec![0.0; 3]).is_err());
@@ -573,35 +659,91 @@ mod tests {
         let base = || ExplicitGraph::builder(3, 1);
         let cases: Vec<(Result<ExplicitGraph>, &str)> = vec![
             (base().edge(0, 1, &[1.0]).build(0, &[]), "no goal"),
-            (base().edge(0, 1, &[1.0]).build(7, &[2]), "start node 7 is out of range"),
-            (base().edge(0, 1, &[1.0]).build(0, &[5]), "goal node 5 is out of range"),
-            (base().edge(9, 1, &[1.0]).build(0, &[2]), "starts at node 9, which is out of range"),
-            (base().edge(0, 1, &[1.0]).edge(0, 4, &[1.0]).build(0, &[2]), "action 1 of node 0"),
-            (base().edge(0, 4, &[1.0]).build(0, &[2]), "outcome node 4 is out of range"),
-            (base().edge(0, 1, &[1.0, 2.0]).build(0, &[2]), "has 2 features, expected 1"),
-            (base().edge(0, 1, &[f64::NAN]).build(0, &[2]), "feature 0 is NaN"),
-            (base().edge(0, 1, &[f64::INFINITY]).build(0, &[2]), "not finite"),
+            (
+                base().edge(0, 1, &[1.0]).build(7, &[2]),
+                "start node 7 is out of range",
+            ),
+            (
+                base().edge(0, 1, &[1.0]).build(0, &[5]),
+                "goal node 5 is out of range",
+            ),
+            (
+                base().edge(9, 1, &[1.0]).build(0, &[2]),
+                "starts at node 9, which is out of range",
+            ),
+            (
+                base().edge(0, 1, &[1.0]).edge(0, 4, &[1.0]).build(0, &[2]),
+                "action 1 of node 0",
+            ),
+            (
+                base().edge(0, 4, &[1.0]).build(0, &[2]),
+                "outcome node 4 is out of range",
+            ),
+            (
+                base().edge(0, 1, &[1.0, 2.0]).build(0, &[2]),
+                "has 2 features, expected 1",
+            ),
+            (
+                base().edge(0, 1, &[f64::NAN]).build(0, &[2]),
+                "feature 0 is NaN",
+            ),
+            (
+                base().edge(0, 1, &[f64::INFINITY]).build(0, &[2]),
+                "not finite",
+            ),
             (base().action(0, &[1.0], &[]).build(0, &[2]), "no outcomes"),
-            (base().action(0, &[1.0], &[(1, 1.5)]).build(0, &[2]), "probability 1.5"),
-            (base().action(0, &[1.0], &[(1, 0.0), (2, 1.0)]).build(0, &[2]), "probability 0"),
-            (base().action(0, &[1.0], &[(1, -0.5), (2, 1.5)]).build(0, &[2]), "not in (0, 1]"),
-            (base().action(0, &[1.0], &[(1, 0.5), (2, 0.4)]).build(0, &[2]), "sum to 0.9"),
+            (
+                base().action(0, &[1.0], &[(1, 1.5)]).build(0, &[2]),
+                "probability 1.5",
+            ),
+            (
+                base()
+                    .action(0, &[1.0], &[(1, 0.0), (2, 1.0)])
+                    .build(0, &[2]),
+                "probability 0",
+            ),
+            (
+                base()
+                    .action(0, &[1.0], &[(1, -0.5), (2, 1.5)])
+                    .build(0, &[2]),
+                "not in (0, 1]",
+            ),
+            (
+                base()
+                    .action(0, &[1.0], &[(1, 0.5), (2, 0.4)])
+                    .build(0, &[2]),
+                "sum to 0.9",
+            ),
             (base().edge(2, 1, &[1.0]).build(0, &[2]), "node 2 is a goal"),
         ];
         for (i, (result, needle)) in cases.into_iter().enumerate() {
             let what = malformed_message(result);
-            assert!(what.contains(needle), "case {i}: {what:?} does not mention {needle:?}");
+            assert!(
+                what.contains(needle),
+                "case {i}: {what:?} does not mention {needle:?}"
+            );
         }
         // Within tolerance is accepted.
-        assert!(base().action(0, &[1.0], &[(1, 0.5), (2, 0.5 + 1e-12)]).build(0, &[2]).is_ok());
+        assert!(
+            base()
+                .action(0, &[1.0], &[(1, 0.5), (2, 0.5 + 1e-12)])
+                .build(0, &[2])
+                .is_ok()
+        );
     }
 
     #[test]
     fn random_graphs_are_seeded_and_well_formed() {
         for stochastic in [false, true] {
             for dead_ends in [false, true] {
-                let params =
-                    RandomGraphParams { nodes: 30, out_degree: 4, stochastic, goals: 2, dead_ends, ..Default::default() };
+                let params = RandomGraphParams {
+                    nodes: 30,
+                    out_degree: 4,
+                    stochastic,
+                    goals: 2,
+                    dead_ends,
+                    ..Default::default()
+                };
                 let a = random_graph(7, params);
                 let b = random_graph(7, params);
                 let c = random_graph(8, params);
@@ -615,13 +757,26 @@ mod tests {
                 for s in 0..30 {
                     let mut out = Vec::new();
                     a.successors(&s, &mut out);
-                    let row: f64 = out.iter().map(|t| (-a.cost(&s, t.action, &theta) + t.log_prob).exp()).sum();
-                    assert!(row <= (-params.margin).exp() + 1e-12, "row {s} sums to {row}");
+                    let row: f64 = out
+                        .iter()
+                        .map(|t| (-a.cost(&s, t.action, &theta) + t.log_prob).exp())
+                        .sum();
+                    assert!(
+                        row <= (-params.margin).exp() + 1e-12,
+                        "row {s} sums to {row}"
+                    );
                     assert_eq!(a.is_goal(&s), out.is_empty());
                 }
             }
         }
-        let p = RandomGraphParams { nodes: 1, goals: 5, num_features: 0, margin: f64::NAN, ..Default::default() }.clamped();
+        let p = RandomGraphParams {
+            nodes: 1,
+            goals: 5,
+            num_features: 0,
+            margin: f64::NAN,
+            ..Default::default()
+        }
+        .clamped();
         assert_eq!((p.nodes, p.goals, p.num_features), (2, 1, 1));
         assert!((p.margin - 0.01).abs() < f64::EPSILON);
     }

@@ -36,7 +36,11 @@ pub struct Transition<S> {
 impl<S> Transition<S> {
     /// A deterministic transition.
     pub const fn deterministic(action: ActionId, next: S) -> Self {
-        Self { action, next, log_prob: 0.0 }
+        Self {
+            action,
+            next,
+            log_prob: 0.0,
+        }
     }
 }
 

@@ -67,5 +67,6 @@ pub trait InferenceEngine: Sync {
     /// The engine's error type.
     type Error: std::error::Error + Send + Sync + 'static;
     /// Computes `log Z` and expected feature counts for `graph` under `theta`.
-    fn infer<G: Model>(&self, graph: &G, theta: &[f64]) -> Result<Inference<G::State>, Self::Error>;
+    fn infer<G: Model>(&self, graph: &G, theta: &[f64])
+    -> Result<Inference<G::State>, Self::Error>;
 }

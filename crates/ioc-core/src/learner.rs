@@ -1091,8 +1091,15 @@ mod tests {
     use rand::Rng;
 
     use super::*;
+    use crate::exact::ExactEngine;
+    use crate::explicit::{ExplicitGraph, RandomGraphParams, random_graph};
     use crate::graph::{ActionId, CostToGoBound, Transition};
     use crate::inference::Inference;
+
+    /// The engine the learner is tested with (deterministic, so runs are bit-reproducible).
+    fn exact() -> ExactEngine {
+        ExactEngine::sparse()
+    }
 
     /// One outcome of an action of a small explicit test graph.
     #[derive(Debug, Clone)]
@@ -1426,16 +1433,26 @@ mod tests {
             let d = sample_demo(&cyc, &theta, &mut rng);
             examples.push(Example::new(cyc.clone(), d).unwrap());
         }
-        let (loss, grad) = gradient(&examples, &TestEngine, &theta).unwrap();
-        let loss2 = mean_log_loss(&examples, &TestEngine, &theta).unwrap();
+        check_finite_differences(&examples, &TestEngine, &theta);
+        check_finite_differences(&examples, &ExactEngine::dense(), &theta);
+        check_finite_differences(&examples, &ExactEngine::sparse(), &theta);
+    }
+
+    fn check_finite_differences<G: Model, E: InferenceEngine>(
+        examples: &[Example<G>],
+        engine: &E,
+        theta: &[f64],
+    ) {
+        let (loss, grad) = gradient(examples, engine, theta).unwrap();
+        let loss2 = mean_log_loss(examples, engine, theta).unwrap();
         assert!((loss - loss2).abs() <= 1e-12 * loss.abs());
         let h = 1e-5;
         for i in 0..theta.len() {
-            let (mut up, mut down) = (theta, theta);
+            let (mut up, mut down) = (theta.to_vec(), theta.to_vec());
             up[i] += h;
             down[i] -= h;
-            let fd = (mean_log_loss(&examples, &TestEngine, &up).unwrap()
-                - mean_log_loss(&examples, &TestEngine, &down).unwrap())
+            let fd = (mean_log_loss(examples, engine, &up).unwrap()
+                - mean_log_loss(examples, engine, &down).unwrap())
                 / (2.0 * h);
             let rel = (grad[i] - fd).abs() / grad[i].abs().max(fd.abs()).max(1e-3);
             assert!(
@@ -1471,7 +1488,7 @@ mod tests {
             .validate()
             .unwrap();
         let theta0 = vec![1.0; 4];
-        let model = learner.fit(&examples, &TestEngine, &theta0).unwrap();
+        let model = learner.fit(&examples, &exact(), &theta0).unwrap();
         let cos = cosine(&model.theta, &theta_star);
         assert!(
             cos > 0.99,
@@ -1482,8 +1499,8 @@ mod tests {
         let first = model.history[0].mean_train_log_loss;
         let last = model.history[24].mean_train_log_loss;
         assert!(last < first, "loss went from {first} to {last}");
-        let at_star = mean_log_loss(&examples, &TestEngine, &theta_star).unwrap();
-        let at_fit = mean_log_loss(&examples, &TestEngine, &model.theta).unwrap();
+        let at_star = mean_log_loss(&examples, &exact(), &theta_star).unwrap();
+        let at_fit = mean_log_loss(&examples, &exact(), &model.theta).unwrap();
         // Stochastic steps end near, not at, the optimum.
         assert!(
             at_fit <= at_star + 0.02,
@@ -1500,11 +1517,11 @@ mod tests {
             .step_size(0.5)
             .validate()
             .unwrap();
-        let model = learner.fit(&examples, &TestEngine, &[1.0; 4]).unwrap();
-        let (at_fit, grad) = gradient(&examples, &TestEngine, &model.theta).unwrap();
+        let model = learner.fit(&examples, &exact(), &[1.0; 4]).unwrap();
+        let (at_fit, grad) = gradient(&examples, &exact(), &model.theta).unwrap();
         let norm = dot(&grad, &grad).sqrt();
         assert!(norm < 1e-4, "gradient norm {norm} at {:?}", model.theta);
-        let at_star = mean_log_loss(&examples, &TestEngine, &theta_star).unwrap();
+        let at_star = mean_log_loss(&examples, &exact(), &theta_star).unwrap();
         assert!(
             at_fit <= at_star,
             "maximum-likelihood loss {at_fit} above the loss at theta* {at_star}"
@@ -1520,11 +1537,11 @@ mod tests {
             .step_size(0.2)
             .validate()
             .unwrap();
-        let a = learner.fit(&examples, &TestEngine, &[1.0; 4]).unwrap();
-        let b = learner.fit(&examples, &TestEngine, &[1.0; 4]).unwrap();
+        let a = learner.fit(&examples, &exact(), &[1.0; 4]).unwrap();
+        let b = learner.fit(&examples, &exact(), &[1.0; 4]).unwrap();
         assert_eq!(bits(&a.theta), bits(&b.theta));
         let other_seed = learner.params().clone().seed(99).validate().unwrap();
-        let c = other_seed.fit(&examples, &TestEngine, &[1.0; 4]).unwrap();
+        let c = other_seed.fit(&examples, &exact(), &[1.0; 4]).unwrap();
         assert_ne!(bits(&a.theta), bits(&c.theta));
 
         let sparse = LearnerParams::new()
@@ -1533,7 +1550,7 @@ mod tests {
             .l1(5.0)
             .validate()
             .unwrap();
-        let s = sparse.fit(&examples, &TestEngine, &[0.1; 4]).unwrap();
+        let s = sparse.fit(&examples, &exact(), &[0.1; 4]).unwrap();
         assert!(
             s.theta.contains(&0.0),
             "strong L1 should zero some weights: {:?}",
@@ -1548,7 +1565,7 @@ mod tests {
             })
             .validate()
             .unwrap();
-        let m = boxed.fit(&examples, &TestEngine, &[0.0; 4]).unwrap();
+        let m = boxed.fit(&examples, &exact(), &[0.0; 4]).unwrap();
         assert!(
             m.theta.iter().all(|t| (1.2..=1.4).contains(t)),
             "{:?}",
@@ -1576,9 +1593,7 @@ mod tests {
         let examples = looping_examples();
         let theta0 = [2.0, 2.0, 1.0];
         assert!(
-            TestEngine
-                .infer(&cyclic_graph(), &[-0.5, 0.0, 1.0])
-                .is_err(),
+            exact().infer(&cyclic_graph(), &[-0.5, 0.0, 1.0]).is_err(),
             "test setup: Z must diverge there"
         );
         let learner = LearnerParams::new()
@@ -1587,15 +1602,15 @@ mod tests {
             .step_size(3.0)
             .validate()
             .unwrap();
-        let model = learner.fit(&examples, &TestEngine, &theta0).unwrap();
+        let model = learner.fit(&examples, &exact(), &theta0).unwrap();
         let retries: usize = model.history.iter().map(|h| h.retries).sum();
         assert!(
             retries > 0,
             "the huge step size should have forced step-backs"
         );
         assert!(model.theta.iter().all(|t| t.is_finite()));
-        let loss = mean_log_loss(&examples, &TestEngine, &model.theta).unwrap();
-        let start = mean_log_loss(&examples, &TestEngine, &theta0).unwrap();
+        let loss = mean_log_loss(&examples, &exact(), &model.theta).unwrap();
+        let start = mean_log_loss(&examples, &exact(), &theta0).unwrap();
         assert!(
             loss < start,
             "loss {loss} should be below the start's {start}"
@@ -1603,7 +1618,7 @@ mod tests {
 
         // Without step-backs the same run fails with a typed error.
         let strict = learner.params().clone().max_retries(0).validate().unwrap();
-        let err = strict.fit(&examples, &TestEngine, &theta0).unwrap_err();
+        let err = strict.fit(&examples, &exact(), &theta0).unwrap_err();
         assert!(
             matches!(err, Error::LearningDiverged { retries: 0, .. }),
             "{err}"
@@ -1611,7 +1626,7 @@ mod tests {
 
         // A divergent starting point has nothing to step back to.
         let err = learner
-            .fit(&examples, &TestEngine, &[-1.0, -1.0, 0.0])
+            .fit(&examples, &exact(), &[-1.0, -1.0, 0.0])
             .unwrap_err();
         match err {
             Error::LearningDiverged {
@@ -1654,32 +1669,32 @@ mod tests {
         let learner = LearnerParams::new().epochs(2).validate().unwrap();
         let none: &[Example<TestGraph>] = &[];
         assert!(matches!(
-            learner.fit(none, &TestEngine, &[1.0; 3]),
+            learner.fit(none, &exact(), &[1.0; 3]),
             Err(Error::NoExamples)
         ));
         assert!(matches!(
-            gradient(none, &TestEngine, &[1.0; 3]),
+            gradient(none, &exact(), &[1.0; 3]),
             Err(Error::NoExamples)
         ));
         assert!(matches!(
-            mean_log_loss(none, &TestEngine, &[1.0; 3]),
+            mean_log_loss(none, &exact(), &[1.0; 3]),
             Err(Error::NoExamples)
         ));
         let wrong = [1.0; 2];
         assert!(matches!(
-            learner.fit(&examples, &TestEngine, &wrong),
+            learner.fit(&examples, &exact(), &wrong),
             Err(Error::DimensionMismatch { .. })
         ));
         assert!(matches!(
-            gradient(&examples, &TestEngine, &wrong),
+            gradient(&examples, &exact(), &wrong),
             Err(Error::DimensionMismatch { .. })
         ));
         assert!(matches!(
-            log_loss(&examples[0], &TestEngine, &wrong),
+            log_loss(&examples[0], &exact(), &wrong),
             Err(Error::DimensionMismatch { .. })
         ));
         assert!(matches!(
-            learner.fit(&examples, &TestEngine, &[f64::NAN, 1.0, 1.0]),
+            learner.fit(&examples, &exact(), &[f64::NAN, 1.0, 1.0]),
             Err(Error::NonFinite { .. })
         ));
         let boxed = learner.params().clone().theta_box(ThetaBox::PerCoordinate {
@@ -1688,7 +1703,7 @@ mod tests {
         });
         let boxed = boxed.validate().unwrap();
         assert!(matches!(
-            boxed.fit(&examples, &TestEngine, &[1.0; 3]),
+            boxed.fit(&examples, &exact(), &[1.0; 3]),
             Err(Error::DimensionMismatch { .. })
         ));
 
@@ -1767,7 +1782,7 @@ mod tests {
             .epochs(4)
             .validate()
             .unwrap()
-            .fit(&examples, &TestEngine, &theta0)
+            .fit(&examples, &exact(), &theta0)
             .unwrap();
 
         let path = temp_path("resume.ckpt");
@@ -1777,7 +1792,7 @@ mod tests {
             .checkpoint(&path)
             .validate()
             .unwrap();
-        let half = first.fit(&examples, &TestEngine, &theta0).unwrap();
+        let half = first.fit(&examples, &exact(), &theta0).unwrap();
         assert_eq!(half.history.len(), 2);
         let saved = Checkpoint::load(&path).unwrap();
         assert_eq!(saved.epoch, 2);
@@ -1789,7 +1804,7 @@ mod tests {
             .checkpoint(&path)
             .validate()
             .unwrap();
-        let resumed = second.fit(&examples, &TestEngine, &theta0).unwrap();
+        let resumed = second.fit(&examples, &exact(), &theta0).unwrap();
         assert_eq!(bits(&resumed.theta), bits(&straight.theta));
         assert_eq!(resumed.history.len(), 4);
         for (a, b) in resumed.history.iter().zip(&straight.history) {
@@ -1802,16 +1817,16 @@ mod tests {
         assert!(straight.history.iter().map(|h| h.retries).sum::<usize>() > 0);
 
         // A finished checkpoint returns at once; a dimension mismatch and garbage are errors.
-        let again = second.fit(&examples, &TestEngine, &theta0).unwrap();
+        let again = second.fit(&examples, &exact(), &theta0).unwrap();
         assert_eq!(bits(&again.theta), bits(&straight.theta));
         let (dag_examples, _) = recovery_problem(5);
         assert!(matches!(
-            second.fit(&dag_examples, &TestEngine, &[1.0; 4]),
+            second.fit(&dag_examples, &exact(), &[1.0; 4]),
             Err(Error::DimensionMismatch { .. })
         ));
         fs::write(&path, b"not a checkpoint").unwrap();
         assert!(matches!(
-            second.fit(&examples, &TestEngine, &theta0),
+            second.fit(&examples, &exact(), &theta0),
             Err(Error::Checkpoint { .. })
         ));
         let _ = fs::remove_file(&path);
@@ -1823,9 +1838,12 @@ mod tests {
             .validate()
             .unwrap();
         assert!(matches!(
-            blocked.fit(&examples, &TestEngine, &theta0),
+            blocked.fit(&examples, &exact(), &theta0),
             Err(Error::Io { .. })
         ));
+        if let Some(dir) = path.parent() {
+            let _ = fs::remove_dir_all(dir);
+        }
     }
 
     #[test]
@@ -1856,13 +1874,118 @@ mod tests {
             .unwrap();
         let rec = Recorder::default();
         let model = learner
-            .fit_with_progress(&examples, &TestEngine, &[2.0, 2.0, 1.0], &rec)
+            .fit_with_progress(&examples, &exact(), &[2.0, 2.0, 1.0], &rec)
             .unwrap();
         assert_eq!(model.history.len(), 2);
         assert_eq!(*rec.epochs.lock().unwrap(), vec![0, 1]);
         let batches = rec.batches.lock().unwrap();
         assert_eq!(batches.len(), 6);
         assert_eq!(batches[5], (1, 2, 3));
+    }
+
+    fn assert_same_inference<G: Model>(graph: &G, theta: &[f64]) {
+        let reference = TestEngine.infer(graph, theta).unwrap();
+        let ref_ef = reference.expected_features.unwrap();
+        for engine in [ExactEngine::dense(), ExactEngine::sparse()] {
+            let got = engine.infer(graph, theta).unwrap();
+            assert!(
+                (got.log_partition - reference.log_partition).abs() < 1e-9,
+                "{:?}: log Z {} vs {}",
+                engine.method,
+                got.log_partition,
+                reference.log_partition
+            );
+            for (a, b) in got.expected_features.unwrap().iter().zip(&ref_ef) {
+                assert!(
+                    (a - b).abs() <= 1e-8 * b.abs().max(1.0),
+                    "{:?}: E[f] {a} vs {b}",
+                    engine.method
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn learner_test_engine_agrees_with_exact_engines() {
+        assert_same_inference(&cyclic_graph(), &[0.8, 1.3, 0.6]);
+        let params = RandomGraphParams {
+            nodes: 12,
+            stochastic: true,
+            ..RandomGraphParams::default()
+        };
+        assert_same_inference(&random_graph(3, params), &params.convergent_theta());
+    }
+
+    /// Samples a path of an explicit graph by the soft policy
+    /// `pi(a, s' | s) = e^{-cost(s, a)} p(s' | s, a) e^{-h_soft(s')} / e^{-h_soft(s)}`, with the
+    /// exact `h_soft`.
+    fn sample_explicit(
+        graph: &ExplicitGraph,
+        theta: &[f64],
+        rng: &mut ChaCha8Rng,
+    ) -> Demonstration<u32> {
+        let solution = ExactEngine::dense().solve(graph, theta).unwrap();
+        let mut s = graph.start();
+        let mut states = vec![s];
+        let mut actions = Vec::new();
+        let mut buf = Vec::new();
+        while !graph.is_goal(&s) {
+            buf.clear();
+            graph.successors(&s, &mut buf);
+            let weights: Vec<f64> = buf
+                .iter()
+                .map(|tr| {
+                    (-graph.cost(&s, tr.action, theta) + tr.log_prob - solution.h_soft_of(&tr.next))
+                        .exp()
+                })
+                .collect();
+            let mut u = rng.random::<f64>() * weights.iter().sum::<f64>();
+            let mut pick = weights.len() - 1;
+            for (i, w) in weights.iter().enumerate() {
+                if u < *w {
+                    pick = i;
+                    break;
+                }
+                u -= w;
+            }
+            actions.push(buf[pick].action);
+            s = buf[pick].next;
+            states.push(s);
+        }
+        Demonstration { states, actions }
+    }
+
+    #[test]
+    fn learner_recovers_known_theta_on_stochastic_cyclic_explicit_graphs() {
+        let params = RandomGraphParams {
+            nodes: 12,
+            out_degree: 2,
+            num_features: 3,
+            stochastic: true,
+            ..Default::default()
+        };
+        let theta_star = [1.6, 0.4, 1.2];
+        let graphs: Vec<ExplicitGraph> = (1..=4).map(|seed| random_graph(seed, params)).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let examples: Vec<Example<ExplicitGraph>> = (0..800)
+            .map(|i| {
+                let g = &graphs[i % graphs.len()];
+                Example::new(g.clone(), sample_explicit(g, &theta_star, &mut rng)).unwrap()
+            })
+            .collect();
+        let learner = LearnerParams::new()
+            .epochs(20)
+            .batch_size(40)
+            .step_size(0.3)
+            .validate()
+            .unwrap();
+        let model = learner.fit(&examples, &exact(), &[2.0, 2.0, 2.0]).unwrap();
+        let cos = cosine(&model.theta, &theta_star);
+        assert!(
+            cos > 0.99,
+            "theta {:?} vs {theta_star:?}: cosine {cos}",
+            model.theta
+        );
     }
 
     #[test]

@@ -2,6 +2,8 @@
 
 pub mod demo;
 pub mod error;
+pub mod exact;
+pub mod explicit;
 pub mod graph;
 pub mod inference;
 pub mod learner;
@@ -10,11 +12,14 @@ pub mod synthetic;
 
 pub use demo::Demonstration;
 pub use error::{Error, Result};
+pub use exact::{ExactEngine, ExactMethod, ExactOptions, ExactSolution};
+pub use explicit::{ExplicitGraph, ExplicitGraphBuilder, RandomGraphParams};
 pub use graph::{
-    ActionId, CostFromStartBound, CostToGoBound, Guided, Model, Predecessors, StateSpace, Successors, Transition,
-    TransitionFeatures,
+    ActionId, CostFromStartBound, CostToGoBound, Guided, Model, Predecessors, StateSpace,
+    Successors, Transition, TransitionFeatures,
 };
 pub use inference::{Inference, InferenceEngine, StateValues, TracePoint};
 pub use learner::{
-    Checkpoint, EpochStats, Example, FittedModel, LastGood, Learner, LearnerParams, NoProgress, Progress, ThetaBox,
+    Checkpoint, EpochStats, Example, FittedModel, LastGood, Learner, LearnerParams, NoProgress,
+    Progress, ThetaBox,
 };

@@ -44,7 +44,11 @@ pub fn log_sub_exp(a: f64, b: f64) -> f64 {
 pub fn log_sum_exp(xs: &[f64]) -> f64 {
     let max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     if max == f64::NEG_INFINITY || max == f64::INFINITY || max.is_nan() {
-        return if xs.iter().any(|x| x.is_nan()) { f64::NAN } else { max };
+        return if xs.iter().any(|x| x.is_nan()) {
+            f64::NAN
+        } else {
+            max
+        };
     }
     let sum: f64 = xs.iter().map(|x| (x - max).exp()).sum();
     max + sum.ln()
@@ -84,7 +88,10 @@ impl LogSumExp {
     /// The empty sum (value `-inf`).
     #[must_use]
     pub const fn new() -> Self {
-        Self { max: f64::NEG_INFINITY, scaled: 0.0 }
+        Self {
+            max: f64::NEG_INFINITY,
+            scaled: 0.0,
+        }
     }
 
     /// Adds the term `e^x` (given as `x`).
@@ -144,7 +151,11 @@ impl RunningLogSum {
     /// The empty sum.
     #[must_use]
     pub const fn new() -> Self {
-        Self { shift: f64::NEG_INFINITY, linear: 0.0, peak: 0.0 }
+        Self {
+            shift: f64::NEG_INFINITY,
+            linear: 0.0,
+            peak: 0.0,
+        }
     }
 
     /// Resets to an exactly known value `ln S`.
@@ -166,7 +177,11 @@ impl RunningLogSum {
         }
         if self.shift == f64::NEG_INFINITY || x > self.shift + 30.0 {
             // Re-anchor at the new, much larger term; older rounding noise shrinks with it.
-            let old = if self.shift == f64::NEG_INFINITY { 0.0 } else { (self.shift - x).exp() };
+            let old = if self.shift == f64::NEG_INFINITY {
+                0.0
+            } else {
+                (self.shift - x).exp()
+            };
             self.linear = self.linear * old + 1.0;
             self.peak = self.peak * old + 1.0;
             self.shift = x;
@@ -240,7 +255,11 @@ mod tests {
 
     #[test]
     fn huge_magnitudes_do_not_overflow() {
-        assert!(close(log_sum_exp(&[1000.0, 1000.0]), 1000.0 + 2f64.ln(), 1e-15));
+        assert!(close(
+            log_sum_exp(&[1000.0, 1000.0]),
+            1000.0 + 2f64.ln(),
+            1e-15
+        ));
         assert!(close(softmin(&[3000.0, 3000.0]), 3000.0 - 2f64.ln(), 1e-15));
     }
 

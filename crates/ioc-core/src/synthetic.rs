@@ -19,13 +19,17 @@
 //!
 //! # Why the `ln(out-degree)` shift
 //!
-//! The soft adjacency of an edge is `e^{-cost} = e^{-X} / deg = u / deg`. Because `u <= 1`,
-//! every row sum `sum_j u_ij / deg` is at most 1 for every draw, and strictly below 1 over the
-//! non-goal states (the goal column's mass leaves the system), so the series
-//! `Z = sum_k A^k` converges. `ln(deg)` is the smallest shift that guarantees this for every
-//! draw (the row sum can come arbitrarily close to 1). In expectation
-//! `E[row sum] = E[e^{-X}] = E[u] = 1/2`, so the spectral radius of the soft adjacency is about
-//! 0.5 (exactly so on the full graph as `n` grows; grid border rows have smaller sums).
+//! With `D` the out-degree (`n` on the full graph; 4, the largest, on the grid), the soft
+//! adjacency of an edge is `e^{-cost} = e^{-X} / D = u / D`. Because `u <= 1`, every row sum
+//! `sum_j u_ij / D` is at most 1 for every draw. Restricted to the non-goal states the matrix
+//! is irreducible (both graphs stay strongly connected without the goal) and the rows of the
+//! goal's predecessors lose their goal edge's mass, so its spectral radius is below 1 and the
+//! series `Z = sum_k A^k` converges. `ln(D)` is the smallest shift that guarantees this for every
+//! draw (a row sum can come arbitrarily close to 1). In expectation a full row sums to
+//! `E[e^{-X}] = E[u] = 1/2`, so the spectral radius of the soft adjacency is about
+//! 0.5. (Measured: 0.500 on a 2,000-node full graph, where all row sums concentrate at 1/2;
+//! 0.59 on a 300 x 300 grid, where each row has only four random weights and the spectral
+//! radius sits above the mean row sum.)
 //!
 //! Each graph has one feature per transition, equal to its cost, so `theta = [1.0]` gives the
 //! costs above. Both bounds ([`CostToGoBound`], [`CostFromStartBound`]) are `-inf`, which is

@@ -22,7 +22,9 @@ use softstar::queue::IndexedMaxHeap;
 /// SoftStar's queue workload: pop one id, raise the priority of `fanout` random ids.
 fn queue_workload(n: u32, pops: usize, fanout: usize) -> Vec<(u32, f64)> {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
-    (0..pops * fanout).map(|_| (rng.random_range(0..n), rng.random::<f64>())).collect()
+    (0..pops * fanout)
+        .map(|_| (rng.random_range(0..n), rng.random::<f64>()))
+        .collect()
 }
 
 fn bench_queue(c: &mut Criterion) {
@@ -44,7 +46,8 @@ fn bench_queue(c: &mut Criterion) {
     });
     group.bench_function("priority_queue_crate", |b| {
         b.iter(|| {
-            let mut heap: priority_queue::PriorityQueue<u32, Ordered> = priority_queue::PriorityQueue::new();
+            let mut heap: priority_queue::PriorityQueue<u32, Ordered> =
+                priority_queue::PriorityQueue::new();
             let mut bump = 0.0;
             for chunk in ops.chunks(8) {
                 for &(id, p) in chunk {
@@ -83,14 +86,24 @@ fn bench_grid(c: &mut Criterion) {
     let mut group = c.benchmark_group("grid");
     group.sample_size(10);
     for alpha in [0.0, 0.75, 1.0] {
-        let guided = Guided { graph: &grid, heuristic: |s: &u32| alpha * h[*s as usize] };
-        group.bench_function(format!("softstar_alpha_{alpha}"), |b| b.iter(|| engine.run(&guided, &theta).expect("runs")));
+        let guided = Guided {
+            graph: &grid,
+            heuristic: |s: &u32| alpha * h[*s as usize],
+        };
+        group.bench_function(format!("softstar_alpha_{alpha}"), |b| {
+            b.iter(|| engine.run(&guided, &theta).expect("runs"))
+        });
     }
-    let guided = Guided { graph: &grid, heuristic: |s: &u32| 0.75 * h[*s as usize] };
+    let guided = Guided {
+        graph: &grid,
+        heuristic: |s: &u32| 0.75 * h[*s as usize],
+    };
     group.bench_function("softstar_bidirectional_alpha_0.75", |b| {
         b.iter(|| engine.run_bidirectional(&guided, &theta).expect("runs"));
     });
-    group.bench_function("exact_sparse", |b| b.iter(|| exact::sparse(&grid, &theta, &ExactOptions::default()).expect("solves")));
+    group.bench_function("exact_sparse", |b| {
+        b.iter(|| exact::sparse(&grid, &theta, &ExactOptions::default()).expect("solves"))
+    });
     group.finish();
 }
 
@@ -108,10 +121,17 @@ fn bench_full(c: &mut Criterion) {
     let mut group = c.benchmark_group("full");
     group.sample_size(10);
     for alpha in [0.0, 0.75] {
-        let guided = Guided { graph: &full, heuristic: |s: &u32| alpha * h[*s as usize] };
-        group.bench_function(format!("softstar_alpha_{alpha}"), |b| b.iter(|| engine.run(&guided, &theta).expect("runs")));
+        let guided = Guided {
+            graph: &full,
+            heuristic: |s: &u32| alpha * h[*s as usize],
+        };
+        group.bench_function(format!("softstar_alpha_{alpha}"), |b| {
+            b.iter(|| engine.run(&guided, &theta).expect("runs"))
+        });
     }
-    group.bench_function("exact_dense", |b| b.iter(|| exact::dense(&full, &theta, &ExactOptions::default()).expect("solves")));
+    group.bench_function("exact_dense", |b| {
+        b.iter(|| exact::dense(&full, &theta, &ExactOptions::default()).expect("solves"))
+    });
     group.finish();
 }
 

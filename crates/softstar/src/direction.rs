@@ -46,7 +46,11 @@ impl<G: Model> Direction for Forward<'_, G> {
         self.graph.successors(s, out);
     }
     fn heuristic(&self, s: &G::State) -> f64 {
-        if self.guided { self.graph.cost_to_go_bound(s, self.theta) } else { 0.0 }
+        if self.guided {
+            self.graph.cost_to_go_bound(s, self.theta)
+        } else {
+            0.0
+        }
     }
     fn cost(&self, s: &G::State, tr: &Transition<G::State>) -> f64 {
         self.graph.cost(s, tr.action, self.theta)
@@ -81,7 +85,11 @@ impl<G: Model + Predecessors + CostFromStartBound> Direction for Reverse<'_, G> 
         self.graph.predecessors(s, out);
     }
     fn heuristic(&self, s: &G::State) -> f64 {
-        if self.guided { self.graph.cost_from_start_bound(s, self.theta) } else { 0.0 }
+        if self.guided {
+            self.graph.cost_from_start_bound(s, self.theta)
+        } else {
+            0.0
+        }
     }
     fn cost(&self, _s: &G::State, tr: &Transition<G::State>) -> f64 {
         // The reversed edge s <- p stands for the forward transition p -> s.

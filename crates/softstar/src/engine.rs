@@ -62,22 +62,39 @@ impl Shared {
 }
 
 fn combined_bound(lower: f64, upper: f64) -> f64 {
-    if lower == f64::NEG_INFINITY { f64::INFINITY } else { (upper - lower).max(0.0) }
+    if lower == f64::NEG_INFINITY {
+        f64::INFINITY
+    } else {
+        (upper - lower).max(0.0)
+    }
 }
 
 /// Drives one search until its own bound meets the tolerance, its budget runs out, or (in a
 /// bidirectional run) the partner or the combined interval finishes the job.
-fn drive<D: Direction>(search: &mut Search<'_, D>, cfg: &SoftStar, shared: Option<(&Shared, usize)>) -> Result<(Status, Stop)> {
+fn drive<D: Direction>(
+    search: &mut Search<'_, D>,
+    cfg: &SoftStar,
+    shared: Option<(&Shared, usize)>,
+) -> Result<(Status, Stop)> {
     loop {
         if search.check_due() {
             let status = search.check();
-            if status.exhausted {
+            if status.exhausted || search.target_unreachable() {
                 if status.lower == f64::NEG_INFINITY {
-                    return Err(Error::GoalUnreachable { start: String::from("(the search source)") });
+                    return Err(Error::GoalUnreachable {
+                        start: String::from("(the search source)"),
+                    });
                 }
                 return Ok((status, Stop::Converged));
             }
-            if status.own_bound() <= cfg.epsilon && !search.pruned {
+            if search.beam_lost_target(cfg.divergence_log_mass) {
+                return Err(Error::BeamLostGoal {
+                    beam_width: cfg.beam_width.unwrap_or(0),
+                });
+            }
+            // A beam search stops on the bound over the mass it kept; `finish` then reports
+            // that it cannot guarantee anything.
+            if status.own_bound() <= cfg.epsilon {
                 return Ok((status, Stop::Converged));
             }
             if let Some((shared, side)) = shared {
@@ -92,11 +109,17 @@ fn drive<D: Direction>(search: &mut Search<'_, D>, cfg: &SoftStar, shared: Optio
         }
         search.step()?;
         let over_pops = cfg.max_pops.is_some_and(|m| search.pops >= m);
-        let over_time =
-            search.pops % CLOCK_EVERY == 0 && cfg.time_limit.is_some_and(|t| search.elapsed() >= t.as_secs_f64());
+        let over_time = search.pops % CLOCK_EVERY == 0
+            && cfg
+                .time_limit
+                .is_some_and(|t| search.elapsed() >= t.as_secs_f64());
         if over_pops || over_time {
             let status = search.check();
-            let stop = if status.own_bound() <= cfg.epsilon && !search.pruned { Stop::Converged } else { Stop::Budget };
+            let stop = if status.own_bound() <= cfg.epsilon {
+                Stop::Converged
+            } else {
+                Stop::Budget
+            };
             return Ok((status, stop));
         }
     }
@@ -111,10 +134,22 @@ fn finish<D: Direction>(
     forward: bool,
 ) -> Result<Inference<D::State>> {
     let x = search.reached();
-    let y = if cfg.expected_features { Some(search.backward_values(cfg.backward_tolerance, cfg.backward_max_sweeps)?) } else { None };
+    let y = if cfg.expected_features {
+        Some(search.backward_values(cfg.backward_tolerance, cfg.backward_max_sweeps)?)
+    } else {
+        None
+    };
     let expected_features = y.as_ref().map(|y| search.expected_features(&x, y));
-    let states = if cfg.state_values { search.state_values(&x, y.as_deref(), forward) } else { Vec::new() };
-    let bound = if search.pruned { f64::INFINITY } else { status.own_bound() };
+    let states = if cfg.state_values {
+        search.state_values(&x, y.as_deref(), forward)
+    } else {
+        Vec::new()
+    };
+    let bound = if search.pruned {
+        f64::INFINITY
+    } else {
+        status.own_bound()
+    };
     Ok(Inference {
         log_partition: status.lower,
         bound,
@@ -130,14 +165,18 @@ fn finish<D: Direction>(
 
 fn check_theta(theta: &[f64]) -> Result<()> {
     if let Some((k, v)) = theta.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(Error::NonFinite { what: format!("theta[{k}] = {v}") });
+        return Err(Error::NonFinite {
+            what: format!("theta[{k}] = {v}"),
+        });
     }
     Ok(())
 }
 
 fn unreachable_start<S: std::fmt::Debug>(err: Error, start: &S) -> Error {
     match err {
-        Error::GoalUnreachable { .. } => Error::GoalUnreachable { start: format!("{start:?}") },
+        Error::GoalUnreachable { .. } => Error::GoalUnreachable {
+            start: format!("{start:?}"),
+        },
         other => other,
     }
 }
@@ -154,9 +193,14 @@ impl SoftStar {
     /// O(states + explored transitions).
     pub fn run<G: Model>(&self, graph: &G, theta: &[f64]) -> Result<Inference<G::State>> {
         check_theta(theta)?;
-        let dir = Forward { graph, theta, guided: self.guided };
+        let dir = Forward {
+            graph,
+            theta,
+            guided: self.guided,
+        };
         let mut search = Search::new(&dir, self)?;
-        let (status, stop) = drive(&mut search, self, None).map_err(|e| unreachable_start(e, &graph.start()))?;
+        let (status, stop) =
+            drive(&mut search, self, None).map_err(|e| unreachable_start(e, &graph.start()))?;
         finish(search, self, status, stop == Stop::Converged, true)
     }
 
@@ -175,16 +219,30 @@ impl SoftStar {
             return self.run(graph, theta);
         }
         let shared = Shared {
-            lower: [AtomicU64::new(f64::NEG_INFINITY.to_bits()), AtomicU64::new(f64::NEG_INFINITY.to_bits())],
-            upper: [AtomicU64::new(f64::INFINITY.to_bits()), AtomicU64::new(f64::INFINITY.to_bits())],
+            lower: [
+                AtomicU64::new(f64::NEG_INFINITY.to_bits()),
+                AtomicU64::new(f64::NEG_INFINITY.to_bits()),
+            ],
+            upper: [
+                AtomicU64::new(f64::INFINITY.to_bits()),
+                AtomicU64::new(f64::INFINITY.to_bits()),
+            ],
             done: AtomicBool::new(false),
             trace: Mutex::new(Vec::new()),
             started: Instant::now(),
             want_features: self.expected_features,
             epsilon: self.epsilon,
         };
-        let fwd = Forward { graph, theta, guided: self.guided };
-        let rev = Reverse { graph, theta, guided: self.guided };
+        let fwd = Forward {
+            graph,
+            theta,
+            guided: self.guided,
+        };
+        let rev = Reverse {
+            graph,
+            theta,
+            guided: self.guided,
+        };
         let (f_out, r_out) = std::thread::scope(|scope| {
             let shared = &shared;
             let fwd = &fwd;
@@ -203,10 +261,16 @@ impl SoftStar {
             });
             (f.join(), r.join())
         });
-        let f_out = f_out.map_err(|_| Error::NonFinite { what: "forward search thread panicked".into() })?;
-        let r_out = r_out.map_err(|_| Error::NonFinite { what: "reverse search thread panicked".into() })?;
-        let (f_search, f_status, f_stop) = f_out.map_err(|e| unreachable_start(e, &graph.start()))?;
-        let (r_search, r_status, r_stop) = r_out.map_err(|e| unreachable_start(e, &graph.start()))?;
+        let f_out = f_out.map_err(|_| Error::NonFinite {
+            what: "forward search thread panicked".into(),
+        })?;
+        let r_out = r_out.map_err(|_| Error::NonFinite {
+            what: "reverse search thread panicked".into(),
+        })?;
+        let (f_search, f_status, f_stop) =
+            f_out.map_err(|e| unreachable_start(e, &graph.start()))?;
+        let (r_search, r_status, r_stop) =
+            r_out.map_err(|e| unreachable_start(e, &graph.start()))?;
         let lower = f_status.lower.max(r_status.lower);
         let upper = f_status.upper.min(r_status.upper);
         let bound = combined_bound(lower, upper);
@@ -215,9 +279,17 @@ impl SoftStar {
         let expanded = f_search.expanded + r_search.expanded;
         let expansions = f_search.pops + r_search.pops;
         let forward_wins = f_status.own_bound() <= r_status.own_bound();
-        let winner_bound = if forward_wins { f_status.own_bound() } else { r_status.own_bound() };
-        let converged =
-            !any_budget && if self.expected_features { winner_bound <= self.epsilon } else { bound <= self.epsilon };
+        let winner_bound = if forward_wins {
+            f_status.own_bound()
+        } else {
+            r_status.own_bound()
+        };
+        let converged = !any_budget
+            && if self.expected_features {
+                winner_bound <= self.epsilon
+            } else {
+                bound <= self.epsilon
+            };
         let mut out = if forward_wins {
             finish(f_search, self, f_status, converged, true)?
         } else {
@@ -242,7 +314,10 @@ impl InferenceEngine for SoftStar {
         if self.expected_features {
             self.run(graph, theta)
         } else {
-            let cfg = SoftStar { expected_features: true, ..self.clone() };
+            let cfg = SoftStar {
+                expected_features: true,
+                ..self.clone()
+            };
             cfg.run(graph, theta)
         }
     }

@@ -28,6 +28,12 @@ pub enum Error {
         /// The start state, formatted.
         start: String,
     },
+    /// Beam search discarded every path to a goal (it gives no guarantee of finding one).
+    #[error("beam search with width {beam_width} discarded every path to a goal; widen the beam")]
+    BeamLostGoal {
+        /// The beam width.
+        beam_width: usize,
+    },
     /// A NaN or infinite cost or heuristic.
     #[error("non-finite value: {what}")]
     NonFinite {

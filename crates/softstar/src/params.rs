@@ -9,6 +9,9 @@ use crate::error::{Error, Result};
 pub struct SoftStarParams {
     /// Tolerance `eps` in nats: stop once `ln Z` is known to within `eps` (Theorem 3).
     pub epsilon: f64,
+    /// Tighten the heuristic by a soft Bellman backup at each pop (stays admissible; see
+    /// `docs/softstar.md`). Off reproduces the thesis's fixed-heuristic search exactly.
+    pub refine_heuristic: bool,
     /// Use the graph's admissible heuristic; `false` gives the unguided search (`h_hat = 0`,
     /// "Dijkstra-like"), whose bound is valid when every state's goal mass is at most 1.
     pub guided: bool,
@@ -40,6 +43,7 @@ impl SoftStarParams {
         Self {
             epsilon,
             guided: true,
+            refine_heuristic: false,
             beam_width: None,
             max_pops: None,
             time_limit: None,
@@ -69,13 +73,22 @@ impl SoftStarParams {
     /// Checks every field and returns the engine.
     pub fn validate(self) -> Result<SoftStar> {
         if !(self.epsilon.is_finite() && self.epsilon > 0.0) {
-            return Err(Error::InvalidParameter { name: "epsilon", reason: format!("must be finite and > 0, got {}", self.epsilon) });
+            return Err(Error::InvalidParameter {
+                name: "epsilon",
+                reason: format!("must be finite and > 0, got {}", self.epsilon),
+            });
         }
         if self.beam_width == Some(0) {
-            return Err(Error::InvalidParameter { name: "beam_width", reason: "must be at least 1".into() });
+            return Err(Error::InvalidParameter {
+                name: "beam_width",
+                reason: "must be at least 1".into(),
+            });
         }
         if self.max_pops == Some(0) {
-            return Err(Error::InvalidParameter { name: "max_pops", reason: "must be at least 1".into() });
+            return Err(Error::InvalidParameter {
+                name: "max_pops",
+                reason: "must be at least 1".into(),
+            });
         }
         if !(self.divergence_log_mass.is_finite() && self.divergence_log_mass > 0.0) {
             return Err(Error::InvalidParameter {
@@ -90,11 +103,15 @@ impl SoftStarParams {
             });
         }
         if self.backward_max_sweeps == 0 {
-            return Err(Error::InvalidParameter { name: "backward_max_sweeps", reason: "must be at least 1".into() });
+            return Err(Error::InvalidParameter {
+                name: "backward_max_sweeps",
+                reason: "must be at least 1".into(),
+            });
         }
         Ok(SoftStar {
             epsilon: self.epsilon,
             guided: self.guided,
+            refine_heuristic: self.refine_heuristic,
             beam_width: self.beam_width,
             max_pops: self.max_pops,
             time_limit: self.time_limit,
@@ -114,6 +131,7 @@ impl SoftStarParams {
 pub struct SoftStar {
     pub(crate) epsilon: f64,
     pub(crate) guided: bool,
+    pub(crate) refine_heuristic: bool,
     pub(crate) beam_width: Option<usize>,
     pub(crate) max_pops: Option<u64>,
     pub(crate) time_limit: Option<Duration>,

@@ -95,7 +95,8 @@ impl IndexedMaxHeap {
             return;
         }
         // Partition so the best k come first, then rebuild the heap in O(n).
-        self.slots.select_nth_unstable_by(k, |a, b| b.0.total_cmp(&a.0));
+        self.slots
+            .select_nth_unstable_by(k, |a, b| b.0.total_cmp(&a.0));
         removed.extend(self.slots.drain(k..));
         for &(_, id) in removed.iter() {
             self.pos[id as usize] = ABSENT;
@@ -134,7 +135,11 @@ impl IndexedMaxHeap {
                 break;
             }
             let right = left + 1;
-            let child = if right < n && self.slots[right].0 > self.slots[left].0 { right } else { left };
+            let child = if right < n && self.slots[right].0 > self.slots[left].0 {
+                right
+            } else {
+                left
+            };
             if self.slots[child].0 <= item.0 {
                 break;
             }

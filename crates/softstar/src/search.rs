@@ -57,6 +57,10 @@ type FxMap<K, V> = HashMap<K, V, BuildHasherDefault<FxHasher>>;
 
 const UNEXPANDED: u64 = u64::MAX;
 
+/// The exact bound is recomputed (O(queue)) once the work since the last recomputation reaches
+/// this multiple of the queue length, so upkeep costs at most 1/4 of the search itself.
+const CHECK_WORK_RATIO: u64 = 4;
+
 /// Where a search stands: `ln Z` lies in `[lower, upper]`.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Status {
@@ -83,6 +87,8 @@ pub(crate) struct Search<'d, D: Direction> {
     index: FxMap<D::State, u32>,
     states: Vec<D::State>,
     h_hat: Vec<f64>,
+    /// Whether each state is a target (cached: the check may be costly for domains).
+    target: Vec<bool>,
     settled: Vec<f64>,
     resid: Vec<f64>,
     edge_start: Vec<u64>,
@@ -117,6 +123,7 @@ impl<'d, D: Direction> Search<'d, D> {
             index: FxMap::default(),
             states: Vec::new(),
             h_hat: Vec::new(),
+            target: Vec::new(),
             settled: Vec::new(),
             resid: Vec::new(),
             edge_start: Vec::new(),
@@ -159,11 +166,14 @@ impl<'d, D: Direction> Search<'d, D> {
         let id = u32::try_from(self.states.len()).map_err(|_| Error::TooManyStates)?;
         let h = self.dir.heuristic(&s);
         if h.is_nan() {
-            return Err(Error::NonFinite { what: format!("heuristic of state {s:?} is NaN") });
+            return Err(Error::NonFinite {
+                what: format!("heuristic of state {s:?} is NaN"),
+            });
         }
         self.index.insert(s, id);
         self.states.push(s);
         self.h_hat.push(h);
+        self.target.push(self.dir.is_target(&s));
         self.settled.push(f64::NEG_INFINITY);
         self.resid.push(f64::NEG_INFINITY);
         self.edge_start.push(UNEXPANDED);
@@ -202,7 +212,10 @@ impl<'d, D: Direction> Search<'d, D> {
             let logw = tr.log_prob - cost;
             if logw.is_nan() || logw == f64::INFINITY {
                 return Err(Error::NonFinite {
-                    what: format!("transition {s:?} -> {:?} (action {}) has cost {cost}", tr.next, tr.action),
+                    what: format!(
+                        "transition {s:?} -> {:?} (action {}) has cost {cost}",
+                        tr.next, tr.action
+                    ),
                 });
             }
             if logw == f64::NEG_INFINITY {
@@ -221,16 +234,24 @@ impl<'d, D: Direction> Search<'d, D> {
     /// Pops the best queued state and propagates its residual. Returns `false` when the queue
     /// is empty.
     pub fn step(&mut self) -> Result<bool> {
-        let Some((_, id)) = self.heap.pop() else { return Ok(false) };
+        let Some((_, id)) = self.heap.pop() else {
+            return Ok(false);
+        };
         let i = id as usize;
         let amount = std::mem::replace(&mut self.resid[i], f64::NEG_INFINITY);
         if amount > self.cfg.divergence_log_mass {
-            return Err(Error::Divergent { log_mass: amount, state: format!("{:?}", self.states[i]) });
+            return Err(Error::Divergent {
+                log_mass: amount,
+                state: format!("{:?}", self.states[i]),
+            });
         }
         self.settled[i] = log_add_exp(self.settled[i], amount);
         self.pops += 1;
         if self.edge_start[i] == UNEXPANDED {
             self.expand(id)?;
+        }
+        if self.cfg.refine_heuristic {
+            self.refine_heuristic(i);
         }
         let lo = self.edge_start[i] as usize;
         let hi = lo + self.edge_len[i] as usize;
@@ -238,8 +259,7 @@ impl<'d, D: Direction> Search<'d, D> {
         for e in lo..hi {
             let t = self.e_target[e];
             let push = amount + self.e_logw[e];
-            let target = self.dir.is_target(&self.states[t as usize]);
-            if target {
+            if self.target[t as usize] {
                 self.arrived = log_add_exp(self.arrived, push);
                 if terminal {
                     self.settled[t as usize] = log_add_exp(self.settled[t as usize], push);
@@ -265,17 +285,57 @@ impl<'d, D: Direction> Search<'d, D> {
         Ok(true)
     }
 
+    /// One soft Bellman backup of the heuristic at the expanded state `i`:
+    /// `e^{-h(i)} <= sum_t A(i,t) e^{-h(t)}` holds whenever every `h(t)` is admissible, so the
+    /// larger of the two values stays admissible and tightens the bound on returned mass.
+    fn refine_heuristic(&mut self, i: usize) {
+        let lo = self.edge_start[i] as usize;
+        let hi = lo + self.edge_len[i] as usize;
+        let terminal = self.dir.target_is_terminal();
+        let mut acc = ioc_core::numerics::LogSumExp::new();
+        for e in lo..hi {
+            let t = self.e_target[e] as usize;
+            let log_h = if !self.target[t] {
+                -self.h_hat[t]
+            } else if terminal {
+                0.0
+            } else {
+                // Arriving counts once, then the paths that continue from the target.
+                log_add_exp(0.0, -self.h_hat[t])
+            };
+            acc.add(self.e_logw[e] + log_h);
+        }
+        let backed_up = -acc.value();
+        if backed_up > self.h_hat[i] {
+            self.h_hat[i] = backed_up;
+        }
+    }
+
     /// Whether enough work has happened since the last exact bound computation that another
     /// one costs at most as much as the work itself (keeps bound upkeep out of the hot loop).
     pub fn check_due(&self) -> bool {
-        self.work_since_check >= self.heap.len() as u64 || self.heap.is_empty()
+        self.work_since_check >= CHECK_WORK_RATIO * self.heap.len() as u64 || self.heap.is_empty()
     }
 
     /// Recomputes `R` exactly from the queue and records a trace point.
     pub fn check(&mut self) -> Status {
         self.work_since_check = 0;
-        let priorities: Vec<f64> = self.heap.iter().map(|(p, _)| p).collect();
-        self.log_r = log_sum_exp(&priorities);
+        // Two passes over the queue (max, then shifted sum) instead of collecting priorities.
+        let max = self
+            .heap
+            .iter()
+            .map(|(p, _)| p)
+            .fold(f64::NEG_INFINITY, f64::max);
+        self.log_r = if max.is_finite() {
+            max + self
+                .heap
+                .iter()
+                .map(|(p, _)| (p - max).exp())
+                .sum::<f64>()
+                .ln()
+        } else {
+            max
+        };
         let status = self.status();
         if self.pops >= self.last_trace_pops + self.trace_every || status.exhausted {
             self.record_trace(&status);
@@ -288,7 +348,11 @@ impl<'d, D: Direction> Search<'d, D> {
         self.trace.push(TracePoint {
             seconds: self.started.elapsed().as_secs_f64(),
             log_partition: status.lower,
-            bound: if self.pruned { f64::INFINITY } else { status.own_bound() },
+            bound: if self.pruned {
+                f64::INFINITY
+            } else {
+                status.own_bound()
+            },
             work: self.relaxations,
         });
         if self.trace.len() >= 4096 {
@@ -308,6 +372,18 @@ impl<'d, D: Direction> Search<'d, D> {
         }
     }
 
+    /// Whether every discovered state has been expanded without any mass reaching a target:
+    /// the discovered set is then closed under successors, so no target is reachable.
+    pub fn target_unreachable(&self) -> bool {
+        self.arrived == f64::NEG_INFINITY && self.expanded as usize == self.states.len()
+    }
+
+    /// Whether a beam search has discarded every path to a target: nothing has arrived and the
+    /// mass it still holds has decayed below `e^{-limit}` of the initial bound.
+    pub fn beam_lost_target(&self, limit: f64) -> bool {
+        self.pruned && self.arrived == f64::NEG_INFINITY && self.log_r < -self.h_hat[0] - limit
+    }
+
     pub fn elapsed(&self) -> f64 {
         self.started.elapsed().as_secs_f64()
     }
@@ -319,8 +395,17 @@ impl<'d, D: Direction> Search<'d, D> {
     pub fn backward_values(&self, tol: f64, max_sweeps: usize) -> Result<Vec<f64>> {
         let n = self.states.len();
         let terminal = self.dir.target_is_terminal();
-        let base: Vec<f64> =
-            self.states.iter().map(|s| if self.dir.is_target(s) { 0.0 } else { f64::NEG_INFINITY }).collect();
+        let base: Vec<f64> = self
+            .states
+            .iter()
+            .map(|s| {
+                if self.dir.is_target(s) {
+                    0.0
+                } else {
+                    f64::NEG_INFINITY
+                }
+            })
+            .collect();
         let mut y = base.clone();
         let mut terms: Vec<f64> = Vec::new();
         for sweep in 0..max_sweeps {
@@ -338,7 +423,11 @@ impl<'d, D: Direction> Search<'d, D> {
                 let new = log_sum_exp(&terms);
                 let old = y[i];
                 if new != old {
-                    let d = if old == f64::NEG_INFINITY { f64::INFINITY } else { (new - old).abs() };
+                    let d = if old == f64::NEG_INFINITY {
+                        f64::INFINITY
+                    } else {
+                        (new - old).abs()
+                    };
                     change = change.max(d);
                 }
                 y[i] = new;
@@ -347,7 +436,10 @@ impl<'d, D: Direction> Search<'d, D> {
                 return Ok(y);
             }
             if sweep + 1 == max_sweeps {
-                return Err(Error::BackwardPassNotConverged { sweeps: max_sweeps, last_change: change });
+                return Err(Error::BackwardPassNotConverged {
+                    sweeps: max_sweeps,
+                    last_change: change,
+                });
             }
         }
         debug_assert!(n == 0 || max_sweeps == 0);
@@ -356,7 +448,11 @@ impl<'d, D: Direction> Search<'d, D> {
 
     /// `ln` of the mass that reached each state (settled plus pending residual).
     pub fn reached(&self) -> Vec<f64> {
-        self.settled.iter().zip(&self.resid).map(|(&m, &r)| log_add_exp(m, r)).collect()
+        self.settled
+            .iter()
+            .zip(&self.resid)
+            .map(|(&m, &r)| log_add_exp(m, r))
+            .collect()
     }
 
     /// Expected feature counts (eq. 4.4 and 4.9) from reached masses `x` and backward values
@@ -379,7 +475,11 @@ impl<'d, D: Direction> Search<'d, D> {
                 if p == 0.0 || !p.is_finite() {
                     continue;
                 }
-                let tr = Transition { action: self.e_action[e], next: self.states[t], log_prob: 0.0 };
+                let tr = Transition {
+                    action: self.e_action[e],
+                    next: self.states[t],
+                    log_prob: 0.0,
+                };
                 f.iter_mut().for_each(|v| *v = 0.0);
                 self.dir.features(&s, &tr, &mut f);
                 for (acc, v) in total.iter_mut().zip(&f) {
@@ -392,7 +492,12 @@ impl<'d, D: Direction> Search<'d, D> {
 
     /// Per-state values: `forward` says whether this search ran from the start (so reached
     /// mass is `d_soft` and backward values are `h_soft`) or from the goal (the reverse).
-    pub fn state_values(&self, x: &[f64], y: Option<&[f64]>, forward: bool) -> Vec<StateValues<D::State>> {
+    pub fn state_values(
+        &self,
+        x: &[f64],
+        y: Option<&[f64]>,
+        forward: bool,
+    ) -> Vec<StateValues<D::State>> {
         self.states
             .iter()
             .enumerate()
@@ -400,9 +505,17 @@ impl<'d, D: Direction> Search<'d, D> {
                 let pushed = -x[i];
                 let pulled = y.map_or(f64::INFINITY, |y| -y[i]);
                 if forward {
-                    StateValues { state, d_soft: pushed, h_soft: pulled }
+                    StateValues {
+                        state,
+                        d_soft: pushed,
+                        h_soft: pulled,
+                    }
                 } else {
-                    StateValues { state, d_soft: pulled, h_soft: pushed }
+                    StateValues {
+                        state,
+                        d_soft: pulled,
+                        h_soft: pushed,
+                    }
                 }
             })
             .collect()

@@ -3,7 +3,10 @@
 
 use ioc_core::exact::{self, ExactOptions, ExactSolution};
 use ioc_core::explicit::{ExplicitGraph, RandomGraphParams, random_graph};
-use ioc_core::{CostFromStartBound, CostToGoBound, Predecessors, StateSpace, Successors, Transition, TransitionFeatures};
+use ioc_core::{
+    CostFromStartBound, CostToGoBound, Predecessors, StateSpace, Successors, Transition,
+    TransitionFeatures,
+};
 use proptest::prelude::*;
 use softstar::{Error, SoftStarParams};
 
@@ -71,22 +74,45 @@ impl CostFromStartBound for Scaled<'_> {
 }
 
 fn params() -> impl Strategy<Value = (u64, RandomGraphParams, f64)> {
-    (any::<u64>(), 2usize..=200, 1usize..=4, 1usize..=4, any::<bool>(), 0.05f64..1.0, 0.0f64..=1.0).prop_map(
-        |(seed, nodes, out_degree, num_features, stochastic, margin, alpha)| {
-            let p = RandomGraphParams { nodes, out_degree, num_features, stochastic, goals: 1, dead_ends: false, margin };
-            (seed, p, alpha)
-        },
+    (
+        any::<u64>(),
+        2usize..=200,
+        1usize..=4,
+        1usize..=4,
+        any::<bool>(),
+        0.05f64..1.0,
+        0.0f64..=1.0,
     )
+        .prop_map(
+            |(seed, nodes, out_degree, num_features, stochastic, margin, alpha)| {
+                let p = RandomGraphParams {
+                    nodes,
+                    out_degree,
+                    num_features,
+                    stochastic,
+                    goals: 1,
+                    dead_ends: false,
+                    margin,
+                };
+                (seed, p, alpha)
+            },
+        )
 }
 
 fn exact_of(graph: &ExplicitGraph, theta: &[f64]) -> ExactSolution<u32> {
-    let options = ExactOptions { expected_features: true, ..ExactOptions::default() };
+    let options = ExactOptions {
+        expected_features: true,
+        ..ExactOptions::default()
+    };
     exact::dense(graph, theta, &options).expect("convergent random graphs solve exactly")
 }
 
 fn assert_features_close(got: &[f64], want: &[f64]) -> Result<(), TestCaseError> {
     for (k, (g, w)) in got.iter().zip(want).enumerate() {
-        prop_assert!((g - w).abs() <= 1e-6 * w.abs().max(1.0), "feature {k}: {g} vs exact {w}");
+        prop_assert!(
+            (g - w).abs() <= 1e-6 * w.abs().max(1.0),
+            "feature {k}: {g} vs exact {w}"
+        );
     }
     Ok(())
 }
@@ -124,8 +150,11 @@ proptest! {
         settings.expected_features = false;
         let engine = settings.clone().validate().unwrap();
         let unguided = settings.clone().unguided().validate().unwrap();
+        let mut refining = settings.clone();
+        refining.refine_heuristic = true;
         let runs = [
             engine.run(&guided, &theta).unwrap(),
+            refining.validate().unwrap().run(&guided, &theta).unwrap(),
             engine.run_bidirectional(&guided, &theta).unwrap(),
             unguided.run(&guided, &theta).unwrap(),
         ];
@@ -139,17 +168,27 @@ proptest! {
                 prop_assert!(point.bound + 1e-9 >= e, "trace bound {} < error {e}", point.bound);
             }
         }
-        let beamed = settings.beam(beam).validate().unwrap().run(&guided, &theta).unwrap();
-        let err = exact.log_partition - beamed.log_partition;
-        prop_assert!(beamed.bound + 1e-9 >= err, "beam bound {} < true error {err}", beamed.bound);
-        if beamed.converged { prop_assert!(err <= eps + 1e-9); }
+        match settings.beam(beam).validate().unwrap().run(&guided, &theta) {
+            Ok(beamed) => {
+                let err = exact.log_partition - beamed.log_partition;
+                prop_assert!(beamed.bound + 1e-9 >= err, "beam bound {} < true error {err}", beamed.bound);
+                if beamed.converged { prop_assert!(err <= eps + 1e-9); }
+            }
+            // Beam search may lose every goal path; it must say so rather than guess.
+            Err(Error::BeamLostGoal { .. }) => {}
+            Err(other) => prop_assert!(false, "beam search failed: {other}"),
+        }
     }
 }
 
 #[test]
 fn divergent_graph_is_an_error_not_nan() {
     // A self-loop with negative cost: every extra lap multiplies the mass by e^{1}.
-    let graph = ExplicitGraph::builder(2, 1).edge(0, 0, &[-1.0]).edge(0, 1, &[1.0]).build(0, &[1]).unwrap();
+    let graph = ExplicitGraph::builder(2, 1)
+        .edge(0, 0, &[-1.0])
+        .edge(0, 1, &[1.0])
+        .build(0, &[1])
+        .unwrap();
     let engine = SoftStarParams::new(1e-6).unguided().validate().unwrap();
     match engine.run(&graph, &[1.0]) {
         Err(Error::Divergent { .. }) => {}
@@ -159,7 +198,11 @@ fn divergent_graph_is_an_error_not_nan() {
 
 #[test]
 fn unreachable_goal_is_an_error() {
-    let graph = ExplicitGraph::builder(3, 1).edge(0, 1, &[1.0]).edge(1, 0, &[1.0]).build(0, &[2]).unwrap();
+    let graph = ExplicitGraph::builder(3, 1)
+        .edge(0, 1, &[1.0])
+        .edge(1, 0, &[1.0])
+        .build(0, &[2])
+        .unwrap();
     let engine = SoftStarParams::new(1e-6).unguided().validate().unwrap();
     match engine.run(&graph, &[1.0]) {
         Err(Error::GoalUnreachable { start }) => assert_eq!(start, "0"),
@@ -169,10 +212,31 @@ fn unreachable_goal_is_an_error() {
 
 #[test]
 fn bad_parameters_and_theta_are_typed_errors() {
-    assert!(matches!(SoftStarParams::new(0.0).validate(), Err(Error::InvalidParameter { name: "epsilon", .. })));
-    assert!(matches!(SoftStarParams::new(f64::NAN).validate(), Err(Error::InvalidParameter { .. })));
-    assert!(matches!(SoftStarParams::new(1e-3).beam(0).validate(), Err(Error::InvalidParameter { name: "beam_width", .. })));
-    let graph = ExplicitGraph::builder(2, 1).edge(0, 1, &[1.0]).build(0, &[1]).unwrap();
+    assert!(matches!(
+        SoftStarParams::new(0.0).validate(),
+        Err(Error::InvalidParameter {
+            name: "epsilon",
+            ..
+        })
+    ));
+    assert!(matches!(
+        SoftStarParams::new(f64::NAN).validate(),
+        Err(Error::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        SoftStarParams::new(1e-3).beam(0).validate(),
+        Err(Error::InvalidParameter {
+            name: "beam_width",
+            ..
+        })
+    ));
+    let graph = ExplicitGraph::builder(2, 1)
+        .edge(0, 1, &[1.0])
+        .build(0, &[1])
+        .unwrap();
     let engine = SoftStarParams::new(1e-3).validate().unwrap();
-    assert!(matches!(engine.run(&graph, &[f64::NAN]), Err(Error::NonFinite { .. })));
+    assert!(matches!(
+        engine.run(&graph, &[f64::NAN]),
+        Err(Error::NonFinite { .. })
+    ));
 }

@@ -15,7 +15,10 @@ pub struct Context {
     /// Output directory (exists).
     pub out_dir: PathBuf,
     /// Dataset root (may not exist; experiments that need data report what is missing).
-    #[allow(dead_code, reason = "used by the dataset experiments, not by the synthetic one")]
+    #[allow(
+        dead_code,
+        reason = "used by the dataset experiments, not by the synthetic one"
+    )]
     pub datasets_dir: PathBuf,
     /// Shared progress display; add bars with [`Context::spinner`] / [`Context::bar`].
     pub progress: MultiProgress,
@@ -24,14 +27,21 @@ pub struct Context {
 impl Context {
     /// A context with a fresh progress display.
     pub fn new(quick: bool, out_dir: PathBuf, datasets_dir: PathBuf) -> Self {
-        Self { quick, out_dir, datasets_dir, progress: MultiProgress::new() }
+        Self {
+            quick,
+            out_dir,
+            datasets_dir,
+            progress: MultiProgress::new(),
+        }
     }
 
     /// A ticking spinner with elapsed time, for phases of unknown length.
     pub fn spinner(&self, message: impl Into<String>) -> ProgressBar {
         let style = ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_spinner());
-        let pb = self.progress.add(ProgressBar::new_spinner().with_style(style));
+        let pb = self
+            .progress
+            .add(ProgressBar::new_spinner().with_style(style));
         pb.set_message(message.into());
         pb.enable_steady_tick(Duration::from_millis(200));
         pb
@@ -52,6 +62,30 @@ impl Context {
             eprintln!("{}", line.as_ref());
         }
     }
+}
+
+/// CPU time (user + system) this process has used so far, in seconds, from `/proc/self/stat`
+/// (Linux; `None` elsewhere). The thesis reports CPU time, and on a shared machine it is a
+/// steadier measure than wall-clock time. Resolution: one clock tick (10 ms).
+pub fn process_cpu_seconds() -> Option<f64> {
+    /// `USER_HZ`, fixed at 100 by the Linux user-space ABI.
+    const TICKS_PER_SECOND: f64 = 100.0;
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name, which may contain spaces.
+    let rest = stat.rsplit_once(')')?.1;
+    let mut fields = rest.split_whitespace();
+    // `rest` starts at field 3 (state); utime and stime are fields 14 and 15.
+    let utime: f64 = fields.nth(11)?.parse().ok()?;
+    let stime: f64 = fields.next()?.parse().ok()?;
+    Some((utime + stime) / TICKS_PER_SECOND)
+}
+
+/// Runs `f`, returning its result and the process CPU seconds it used (`None` if unknown).
+pub fn with_cpu_time<T>(f: impl FnOnce() -> T) -> (T, Option<f64>) {
+    let before = process_cpu_seconds();
+    let out = f();
+    let used = before.zip(process_cpu_seconds()).map(|(a, b)| b - a);
+    (out, used)
 }
 
 /// What an experiment produced.
@@ -81,13 +115,25 @@ pub fn registry() -> Vec<Box<dyn Experiment>> {
 }
 
 /// The experiments named by `--only` (all of them when `only` is empty), in registry order.
-pub fn select<'a>(registry: &'a [Box<dyn Experiment>], only: &[String]) -> Result<Vec<&'a dyn Experiment>> {
-    let unknown: Vec<&str> =
-        only.iter().map(String::as_str).filter(|name| !registry.iter().any(|e| e.name() == *name)).collect();
+pub fn select<'a>(
+    registry: &'a [Box<dyn Experiment>],
+    only: &[String],
+) -> Result<Vec<&'a dyn Experiment>> {
+    let unknown: Vec<&str> = only
+        .iter()
+        .map(String::as_str)
+        .filter(|name| !registry.iter().any(|e| e.name() == *name))
+        .collect();
     if !unknown.is_empty() {
-        let available: Vec<String> =
-            registry.iter().map(|e| format!("  {:<12} {}", e.name(), e.description())).collect();
-        bail!("unknown experiment(s): {}\navailable experiments:\n{}", unknown.join(", "), available.join("\n"));
+        let available: Vec<String> = registry
+            .iter()
+            .map(|e| format!("  {:<12} {}", e.name(), e.description()))
+            .collect();
+        bail!(
+            "unknown experiment(s): {}\navailable experiments:\n{}",
+            unknown.join(", "),
+            available.join("\n")
+        );
     }
     Ok(registry
         .iter()
@@ -101,12 +147,23 @@ mod tests {
     use super::*;
 
     #[test]
+    fn cpu_time_is_measured() {
+        let (x, cpu) = with_cpu_time(|| (0..20_000_000u64).map(|i| i ^ (i >> 3)).sum::<u64>());
+        assert!(x > 0);
+        if cfg!(target_os = "linux") {
+            assert!(cpu.is_some_and(|c| c >= 0.0), "{cpu:?}");
+        }
+    }
+
+    #[test]
     fn selects_by_name_and_rejects_unknown() {
         let reg = registry();
         assert_eq!(select(&reg, &[]).expect("all").len(), reg.len());
         let one = select(&reg, &["synthetic".to_owned()]).expect("known");
         assert_eq!(one.len(), 1);
-        let Err(err) = select(&reg, &["nope".to_owned()]) else { panic!("unknown name accepted") };
+        let Err(err) = select(&reg, &["nope".to_owned()]) else {
+            panic!("unknown name accepted")
+        };
         let err = err.to_string();
         assert!(err.contains("nope") && err.contains("synthetic"), "{err}");
     }

@@ -10,18 +10,19 @@
 //! constant shift and cannot reorder the search).
 
 use std::fmt::Write as _;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context as _, Result};
+use ioc_core::exact::{self, ExactOptions, ExactSolution};
 use ioc_core::synthetic::{FullGraph, GridGraph};
 use ioc_core::{Guided, Inference, Model};
 use serde::Serialize;
 use serde_json::{Value, json};
 use softstar::SoftStarParams;
 
-use super::{Context, Experiment, ExperimentReport};
+use super::{Context, Experiment, ExperimentReport, with_cpu_time};
 use crate::plot::{LineChart, Series};
-use crate::report::{fmt_num, fmt_seconds, thesis_f64};
+use crate::report::{fmt_count, fmt_num, fmt_seconds, thesis_f64};
 
 /// Heuristic tightness ratios: `h_hat = alpha * h_soft`.
 const ALPHAS: [f64; 6] = [0.0, 0.25, 0.5, 0.75, 0.9, 1.0];
@@ -49,9 +50,17 @@ struct Plan {
 impl Plan {
     fn new(quick: bool) -> Self {
         if quick {
-            Self { full_nodes: 2_000, grid_side: 300, time_cap: Duration::from_secs(20) }
+            Self {
+                full_nodes: 2_000,
+                grid_side: 300,
+                time_cap: Duration::from_secs(20),
+            }
         } else {
-            Self { full_nodes: 20_000, grid_side: 1_000, time_cap: Duration::from_secs(120) }
+            Self {
+                full_nodes: 20_000,
+                grid_side: 1_000,
+                time_cap: Duration::from_secs(120),
+            }
         }
     }
 }
@@ -59,6 +68,8 @@ impl Plan {
 /// The exact solution, re-indexed by node id.
 struct Exact {
     seconds: f64,
+    /// Process CPU seconds of the solve (all threads).
+    cpu_seconds: Option<f64>,
     log_partition: f64,
     spectral_radius: f64,
     /// `h_soft` of node `i` at index `i` (`+inf` for nodes the solver did not list).
@@ -88,9 +99,21 @@ impl Spread {
             max = max.max(v);
         }
         if n == 0 {
-            return Self { min: f64::NAN, max: f64::NAN, std: f64::NAN, mean: f64::NAN, count: 0 };
+            return Self {
+                min: f64::NAN,
+                max: f64::NAN,
+                std: f64::NAN,
+                mean: f64::NAN,
+                count: 0,
+            };
         }
-        Self { min, max, std: (m2 / n as f64).sqrt(), mean, count: n }
+        Self {
+            min,
+            max,
+            std: (m2 / n as f64).sqrt(),
+            mean,
+            count: n,
+        }
     }
 }
 
@@ -109,6 +132,7 @@ struct TraceRow {
 struct Run {
     alpha: f64,
     seconds: f64,
+    cpu_seconds: Option<f64>,
     expanded: u64,
     expansions: u64,
     log_partition: f64,
@@ -117,6 +141,29 @@ struct Run {
     converged: bool,
     h_soft_spread: Spread,
     trace: Vec<TraceRow>,
+    /// Why the run failed, if it did (its numbers are then `NaN`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
+}
+
+impl Run {
+    /// The record of a run that returned an error.
+    fn failed(alpha: f64, error: String) -> Self {
+        Self {
+            alpha,
+            seconds: f64::NAN,
+            cpu_seconds: None,
+            expanded: 0,
+            expansions: 0,
+            log_partition: f64::NAN,
+            abs_error: f64::NAN,
+            bound: f64::NAN,
+            converged: false,
+            h_soft_spread: Spread::of(std::iter::empty()),
+            trace: Vec::new(),
+            error: Some(error),
+        }
+    }
 }
 
 /// Everything measured on one graph.
@@ -141,14 +188,29 @@ fn downsample(rows: &[TraceRow], max: usize) -> Vec<TraceRow> {
     if rows.len() <= max {
         return rows.to_vec();
     }
-    let t_min = rows.iter().map(|r| r.seconds).filter(|s| *s > 0.0).fold(f64::INFINITY, f64::min);
+    let t_min = rows
+        .iter()
+        .map(|r| r.seconds)
+        .filter(|s| *s > 0.0)
+        .fold(f64::INFINITY, f64::min);
     let t_max = rows.last().map_or(0.0, |r| r.seconds);
     if !(t_min.is_finite() && t_max > t_min) {
         let step = rows.len().div_ceil(max);
-        return rows.iter().copied().step_by(step).chain(rows.last().copied()).collect();
+        return rows
+            .iter()
+            .copied()
+            .step_by(step)
+            .chain(rows.last().copied())
+            .collect();
     }
     let span = (t_max / t_min).ln();
-    let bucket = |s: f64| if s <= t_min { 0 } else { (((s / t_min).ln() / span) * (max - 2) as f64) as usize };
+    let bucket = |s: f64| {
+        if s <= t_min {
+            0
+        } else {
+            (((s / t_min).ln() / span) * (max - 2) as f64) as usize
+        }
+    };
     let mut out = vec![rows[0]];
     for (i, r) in rows.iter().enumerate().skip(1) {
         let last = i + 1 == rows.len();
@@ -159,161 +221,196 @@ fn downsample(rows: &[TraceRow], max: usize) -> Vec<TraceRow> {
     out
 }
 
-/// Runs `SoftStar` with `h_hat = alpha * h_soft` for every alpha.
-fn sweep<G>(ctx: &Context, label: &str, graph: G, exact: &Exact, cap: Duration) -> Result<Vec<Run>>
+/// One `SoftStar` run with `h_hat = alpha * h_soft`.
+fn run_one<G>(
+    ctx: &Context,
+    label: &str,
+    graph: G,
+    exact: &Exact,
+    cap: Duration,
+    alpha: f64,
+) -> Result<Run>
+where
+    G: Model<State = u32> + Copy,
+{
+    let h = &exact.h;
+    let guided = Guided {
+        graph,
+        heuristic: move |s: &u32| scaled(alpha, h[*s as usize]),
+    };
+    let engine = SoftStarParams {
+        // The thesis's search: the fixed heuristic alpha * h_soft, no refinement.
+        guided: true,
+        refine_heuristic: false,
+        time_limit: Some(cap),
+        expected_features: false,
+        state_values: true,
+        ..SoftStarParams::new(EPSILON)
+    }
+    .validate()
+    .context("SoftStar parameters")?;
+    let (inf, cpu_seconds) = with_cpu_time(|| engine.run(&guided, &THETA));
+    let inf: Inference<u32> =
+        inf.with_context(|| format!("SoftStar on the {label} graph, alpha = {alpha}"))?;
+    let err = |lz: f64| (lz - exact.log_partition).abs();
+    let mut trace: Vec<TraceRow> = inf
+        .trace
+        .iter()
+        .map(|p| TraceRow {
+            seconds: p.seconds,
+            log_partition: p.log_partition,
+            abs_error: err(p.log_partition),
+            bound: p.bound,
+            work: p.work,
+        })
+        .collect();
+    if trace.last().is_none_or(|r| r.seconds < inf.seconds) {
+        trace.push(TraceRow {
+            seconds: inf.seconds,
+            log_partition: inf.log_partition,
+            abs_error: err(inf.log_partition),
+            bound: inf.bound,
+            work: trace.last().map_or(0, |r| r.work),
+        });
+    }
+    let run = Run {
+        alpha,
+        seconds: inf.seconds,
+        cpu_seconds,
+        expanded: inf.expanded,
+        expansions: inf.expansions,
+        log_partition: inf.log_partition,
+        abs_error: err(inf.log_partition),
+        bound: inf.bound,
+        converged: inf.converged,
+        h_soft_spread: Spread::of(
+            inf.states
+                .iter()
+                .filter(|v| !graph.is_goal(&v.state))
+                .map(|v| h[v.state as usize]),
+        ),
+        trace: downsample(&trace, TRACE_POINTS),
+        error: None,
+    };
+    ctx.log(format!(
+        "  {label} alpha={alpha}: {} expanded={} |err|={} bound={} converged={}",
+        wall_cpu(run.seconds, run.cpu_seconds),
+        run.expanded,
+        fmt_num(run.abs_error),
+        fmt_num(run.bound),
+        run.converged
+    ));
+    Ok(run)
+}
+
+/// Runs `SoftStar` with `h_hat = alpha * h_soft` for every alpha. A failed run is logged and
+/// recorded (with its error) instead of ending the sweep.
+fn sweep<G>(ctx: &Context, label: &str, graph: G, exact: &Exact, cap: Duration) -> Vec<Run>
 where
     G: Model<State = u32> + Copy,
 {
     let bar = ctx.bar(ALPHAS.len() as u64, format!("{label}: SoftStar sweep"));
     let mut runs = Vec::with_capacity(ALPHAS.len());
     for alpha in ALPHAS {
-        bar.set_message(format!("{label}: SoftStar alpha = {alpha} (cap {})", fmt_seconds(cap.as_secs_f64())));
-        let h = &exact.h;
-        let guided = Guided { graph, heuristic: move |s: &u32| scaled(alpha, h[*s as usize]) };
-        let engine = SoftStarParams {
-            time_limit: Some(cap),
-            expected_features: false,
-            state_values: true,
-            ..SoftStarParams::new(EPSILON)
-        }
-        .validate()
-        .context("SoftStar parameters")?;
-        let inf: Inference<u32> =
-            engine.run(&guided, &THETA).with_context(|| format!("SoftStar on the {label} graph, alpha = {alpha}"))?;
-        let err = |lz: f64| (lz - exact.log_partition).abs();
-        let mut trace: Vec<TraceRow> = inf
-            .trace
-            .iter()
-            .map(|p| TraceRow {
-                seconds: p.seconds,
-                log_partition: p.log_partition,
-                abs_error: err(p.log_partition),
-                bound: p.bound,
-                work: p.work,
-            })
-            .collect();
-        if trace.last().is_none_or(|r| r.seconds < inf.seconds) {
-            trace.push(TraceRow {
-                seconds: inf.seconds,
-                log_partition: inf.log_partition,
-                abs_error: err(inf.log_partition),
-                bound: inf.bound,
-                work: trace.last().map_or(0, |r| r.work),
-            });
-        }
-        let run = Run {
-            alpha,
-            seconds: inf.seconds,
-            expanded: inf.expanded,
-            expansions: inf.expansions,
-            log_partition: inf.log_partition,
-            abs_error: err(inf.log_partition),
-            bound: inf.bound,
-            converged: inf.converged,
-            h_soft_spread: Spread::of(inf.states.iter().map(|v| h[v.state as usize])),
-            trace: downsample(&trace, TRACE_POINTS),
-        };
-        ctx.log(format!(
-            "  {label} alpha={alpha}: {} expanded={} |err|={} bound={} converged={}",
-            fmt_seconds(run.seconds),
-            run.expanded,
-            fmt_num(run.abs_error),
-            fmt_num(run.bound),
-            run.converged
+        bar.set_message(format!(
+            "{label}: SoftStar alpha = {alpha} (cap {})",
+            fmt_seconds(cap.as_secs_f64())
         ));
+        let run = run_one(ctx, label, graph, exact, cap, alpha).unwrap_or_else(|e| {
+            ctx.log(format!("  {label} alpha={alpha}: FAILED: {e:#}"));
+            Run::failed(alpha, format!("{e:#}"))
+        });
         runs.push(run);
         bar.inc(1);
     }
     bar.finish_with_message(format!("{label}: SoftStar sweep done"));
-    Ok(runs)
+    runs
 }
 
-/// Exact inference on the full graph (dense solver), re-indexed by node id.
-fn exact_full(ctx: &Context, graph: &FullGraph) -> Result<Exact> {
-    let spinner = ctx.spinner(format!("full graph: exact dense solve, n = {}", graph.n));
-    let started = Instant::now();
-    let sol = fallback::solve(graph, graph.n as usize, |s| s as usize)?;
-    spinner.finish_with_message(format!("full graph: exact in {}", fmt_seconds(started.elapsed().as_secs_f64())));
-    Ok(sol)
+/// Re-indexes an exact solution (states in breadth-first order) by node id `0..nodes`.
+fn by_node(sol: &ExactSolution<u32>, cpu_seconds: Option<f64>, nodes: usize) -> Result<Exact> {
+    let mut h = vec![f64::INFINITY; nodes];
+    for (&s, &v) in sol.states.iter().zip(&sol.h_soft) {
+        *h.get_mut(s as usize)
+            .with_context(|| format!("exact solution lists state {s} >= {nodes}"))? = v;
+    }
+    Ok(Exact {
+        seconds: sol.seconds,
+        cpu_seconds,
+        log_partition: sol.log_partition,
+        spectral_radius: sol.spectral_radius,
+        h,
+    })
 }
 
-/// Exact inference on the grid (sparse solver), re-indexed by node id.
-fn exact_grid(ctx: &Context, graph: &GridGraph) -> Result<Exact> {
-    let spinner = ctx.spinner(format!("grid: exact sparse solve, {} x {}", graph.width, graph.height));
-    let started = Instant::now();
-    let sol = fallback::solve(graph, graph.num_nodes() as usize, |s| s as usize)?;
-    spinner.finish_with_message(format!("grid: exact in {}", fmt_seconds(started.elapsed().as_secs_f64())));
-    Ok(sol)
-}
-
-/// TEMPORARY stand-in for `ioc_core::exact` (not yet in the tree): fixed-point iteration of
-/// `Z = A Z + b` over node ids.
-mod fallback {
-    use anyhow::{Result, bail};
-    use ioc_core::{Model, Transition};
-
-    use super::{Exact, THETA};
-
-    pub(super) fn solve<G: Model<State = u32>>(g: &G, n: usize, _idx: impl Fn(u32) -> usize) -> Result<Exact> {
-        let started = std::time::Instant::now();
-        let mut z = vec![0.0f64; n];
-        let mut next = vec![0.0f64; n];
-        let mut buf: Vec<Transition<u32>> = Vec::new();
-        let mut prev_change = f64::NAN;
-        let mut rho = f64::NAN;
-        for _ in 0..10_000 {
-            let mut change = 0.0f64;
-            for s in 0..n as u32 {
-                let v = if g.is_goal(&s) {
-                    1.0
-                } else {
-                    buf.clear();
-                    g.successors(&s, &mut buf);
-                    buf.iter().map(|t| (-g.cost(&s, t.action, &THETA)).exp() * z[t.next as usize]).sum()
-                };
-                change = change.max((v - z[s as usize]).abs());
-                next[s as usize] = v;
-            }
-            std::mem::swap(&mut z, &mut next);
-            if prev_change.is_finite() && prev_change > 0.0 && change > 0.0 {
-                rho = change / prev_change;
-            }
-            prev_change = change;
-            if change <= 1e-15 * z.iter().copied().fold(0.0, f64::max) {
-                let h: Vec<f64> = z.iter().map(|v| -v.ln()).collect();
-                return Ok(Exact {
-                    seconds: started.elapsed().as_secs_f64(),
-                    log_partition: -h[g.start() as usize],
-                    spectral_radius: rho,
-                    h,
-                });
-            }
-        }
-        bail!("fallback exact solver did not converge")
+/// Options of both exact solves: no expected features (not needed here), defaults otherwise.
+fn exact_options() -> ExactOptions {
+    ExactOptions {
+        expected_features: false,
+        ..ExactOptions::default()
     }
 }
 
+/// Exact inference on the full graph ([`exact::dense`]), re-indexed by node id.
+fn exact_full(ctx: &Context, graph: &FullGraph) -> Result<Exact> {
+    let spinner = ctx.spinner(format!("full graph: exact dense solve, n = {}", graph.n));
+    let (sol, cpu) = with_cpu_time(|| exact::dense(graph, &THETA, &exact_options()));
+    let sol =
+        sol.with_context(|| format!("exact dense inference on the full graph (n = {})", graph.n))?;
+    spinner.finish_with_message(format!("full graph: exact in {}", fmt_seconds(sol.seconds)));
+    by_node(&sol, cpu, graph.n as usize)
+}
+
+/// Exact inference on the grid ([`exact::sparse`]), re-indexed by node id.
+fn exact_grid(ctx: &Context, graph: &GridGraph) -> Result<Exact> {
+    let spinner = ctx.spinner(format!(
+        "grid: exact sparse solve, {} x {}",
+        graph.width, graph.height
+    ));
+    let (sol, cpu) = with_cpu_time(|| exact::sparse(graph, &THETA, &exact_options()));
+    let sol = sol.with_context(|| {
+        format!(
+            "exact sparse inference on the {} x {} grid",
+            graph.width, graph.height
+        )
+    })?;
+    spinner.finish_with_message(format!("grid: exact in {}", fmt_seconds(sol.seconds)));
+    by_node(&sol, cpu, graph.num_nodes() as usize)
+}
+
 /// Measures one graph: exact, then the alpha sweep.
-fn measure<G>(ctx: &Context, key: &'static str, title: String, graph: G, edges: u64, exact: Exact, cap: Duration) -> Result<GraphResult>
+fn measure<G>(
+    ctx: &Context,
+    key: &'static str,
+    title: String,
+    graph: G,
+    edges: u64,
+    exact: Exact,
+    cap: Duration,
+) -> GraphResult
 where
     G: Model<State = u32> + Copy,
 {
     ctx.log(format!(
         "{title}: exact ln Z = {:.6} in {} (spectral radius {:.4})",
         exact.log_partition,
-        fmt_seconds(exact.seconds),
+        wall_cpu(exact.seconds, exact.cpu_seconds),
         exact.spectral_radius
     ));
-    let runs = sweep(ctx, key, graph, &exact, cap)?;
-    Ok(GraphResult {
+    let runs = sweep(ctx, key, graph, &exact, cap);
+    GraphResult {
         key,
         title,
         nodes: exact.h.len() as u64,
         edges,
-        all_h: Spread::of(exact.h.iter().copied()),
+        all_h: Spread::of(
+            (0..exact.h.len() as u32)
+                .filter(|s| !graph.is_goal(s))
+                .map(|s| exact.h[s as usize]),
+        ),
         exact,
         runs,
-    })
+    }
 }
 
 impl GraphResult {
@@ -322,7 +419,11 @@ impl GraphResult {
             "nodes": self.nodes,
             "edges": self.edges,
             "spectral_radius": self.exact.spectral_radius,
-            "exact": { "seconds": self.exact.seconds, "log_partition": self.exact.log_partition },
+            "exact": {
+                "seconds": self.exact.seconds,
+                "cpu_seconds": self.exact.cpu_seconds,
+                "log_partition": self.exact.log_partition,
+            },
             "h_soft_all_states": self.all_h,
             "graph": extra,
             "softstar": self.runs,
@@ -351,18 +452,27 @@ impl GraphResult {
         let mut t = String::new();
         let _ = writeln!(
             t,
-            "| alpha | time | expanded | expansions | ln Z | abs error | bound | converged | h_soft over touched states: min / max / std (count) |"
+            "| alpha | time (CPU) | expanded | expansions | ln Z | abs error | bound | converged | exact h_soft over touched non-goal states: min / max / std (count) |"
         );
         let _ = writeln!(t, "|---|---|---|---|---|---|---|---|---|");
         for r in &self.runs {
+            if let Some(e) = &r.error {
+                let _ = writeln!(
+                    t,
+                    "| {} | failed: {} | | | | | | no | |",
+                    r.alpha,
+                    e.replace('|', "/")
+                );
+                continue;
+            }
             let s = &r.h_soft_spread;
             let _ = writeln!(
                 t,
                 "| {} | {} | {} | {} | {:.6} | {} | {} | {} | {:.3} / {:.3} / {} ({}) |",
                 r.alpha,
-                fmt_seconds(r.seconds),
-                r.expanded,
-                r.expansions,
+                wall_cpu(r.seconds, r.cpu_seconds),
+                fmt_count(r.expanded),
+                fmt_count(r.expansions),
                 r.log_partition,
                 fmt_num(r.abs_error),
                 fmt_num(r.bound),
@@ -370,7 +480,7 @@ impl GraphResult {
                 s.min,
                 s.max,
                 fmt_num(s.std),
-                s.count
+                fmt_count(s.count as u64)
             );
         }
         t
@@ -383,7 +493,10 @@ impl GraphResult {
     /// "converged in X" / "not converged within X (error E, bound B)".
     fn outcome(&self, alpha: f64) -> String {
         match self.run(alpha) {
-            Some(r) if r.converged => format!("converged in {}", fmt_seconds(r.seconds)),
+            Some(Run { error: Some(e), .. }) => format!("failed: {e}"),
+            Some(r) if r.converged => {
+                format!("converged in {}", wall_cpu(r.seconds, r.cpu_seconds))
+            }
             Some(r) => format!(
                 "not converged within the {} cap (error {}, bound {})",
                 fmt_seconds(r.seconds),
@@ -397,14 +510,109 @@ impl GraphResult {
     /// Slowest run among `alpha >= 0.75`.
     fn tight_outcome(&self) -> String {
         let tight: Vec<&Run> = self.runs.iter().filter(|r| r.alpha >= 0.75).collect();
-        let all = tight.iter().all(|r| r.converged);
-        let worst = tight.iter().map(|r| r.seconds).fold(0.0, f64::max);
-        if all {
-            format!("all converged, slowest in {}", fmt_seconds(worst))
-        } else {
-            let n = tight.iter().filter(|r| !r.converged).count();
-            format!("{n} of {} hit the cap", tight.len())
+        let failed = tight.iter().filter(|r| r.error.is_some()).count();
+        let capped = tight
+            .iter()
+            .filter(|r| r.error.is_none() && !r.converged)
+            .count();
+        let slowest = tight
+            .iter()
+            .filter(|r| r.converged)
+            .max_by(|a, b| a.seconds.total_cmp(&b.seconds));
+        match slowest {
+            Some(r) if failed + capped == 0 => {
+                format!(
+                    "all converged, slowest in {}",
+                    wall_cpu(r.seconds, r.cpu_seconds)
+                )
+            }
+            _ => format!(
+                "{} of {} converged ({capped} hit the cap, {failed} failed)",
+                tight.len() - failed - capped,
+                tight.len()
+            ),
         }
+    }
+}
+
+/// `1.54 s (CPU 1.50 s)`: wall-clock time, with process CPU time when known.
+fn wall_cpu(wall: f64, cpu: Option<f64>) -> String {
+    match cpu {
+        Some(c) => format!("{} (CPU {})", fmt_seconds(wall), fmt_seconds(c)),
+        None => fmt_seconds(wall),
+    }
+}
+
+/// Expansions per distinct expanded state.
+fn per_state(r: &Run) -> f64 {
+    r.expansions as f64 / r.expanded.max(1) as f64
+}
+
+/// The full-graph bullets of "what differs and why".
+fn full_graph_notes(d: &mut String, full: &GraphResult, alpha0_min: f64) {
+    if let (Some(f0), Some(f1)) = (full.run(0.0), full.run(1.0)) {
+        let rel = full.all_h.std / full.all_h.mean.abs();
+        let distinct = f0.expanded as f64 / f1.expanded.max(1) as f64;
+        let total = f0.expansions as f64 / f1.expansions.max(1) as f64;
+        let verdict = if distinct < 1.5 {
+            "little pruning"
+        } else {
+            "some pruning"
+        };
+        let similar = if rel < 0.1 {
+            "nearly the same"
+        } else {
+            "similar"
+        };
+        let _ = writeln!(
+            d,
+            "- **Full graph: {verdict}.** Every node has a direct edge to the goal, so h_soft is {similar} at every non-goal node (mean {:.3}, std {}, i.e. {:.2} % of the mean). `alpha * h_soft` then shifts every priority by about the same amount and hardly reorders the search; what it buys is a tighter termination bound, since the unexplored mass is discounted by about e^(-alpha * {:.1}). Measured: alpha = 0 expanded {} distinct states in {} expansions, alpha = 1 expanded {} in {} (ratios {distinct:.1} and {total:.1}).",
+            full.all_h.mean,
+            fmt_num(full.all_h.std),
+            100.0 * rel,
+            full.all_h.mean,
+            fmt_count(f0.expanded),
+            fmt_count(f0.expansions),
+            fmt_count(f1.expanded),
+            fmt_count(f1.expansions),
+        );
+        let rho = full.exact.spectral_radius;
+        let predicted = EPSILON.ln() / rho.ln();
+        if f0.converged {
+            let _ = writeln!(
+                d,
+                "- **Why alpha = 0 converges quickly here.** Unguided, SoftStar in effect sweeps the whole graph repeatedly, and each sweep leaves a fraction of about rho = {rho:.3} of the remaining mass, so reaching eps = {EPSILON} takes about ln(eps) / ln(rho) = {predicted:.1} sweeps; measured: {:.1} expansions per state ({}). The thesis's over {alpha0_min} min at alpha = 0 suggests much slower mass decay in its random costs (a spectral radius closer to 1), a slower implementation, or both; it reports neither.",
+                per_state(f0),
+                full.outcome(0.0)
+            );
+        } else {
+            let _ = writeln!(
+                d,
+                "- **Unguided search (alpha = 0)** {}, like the thesis's over {alpha0_min} min. Each sweep over the graph leaves a fraction of about rho = {rho:.3} of the remaining mass, so eps = {EPSILON} needs about ln(eps) / ln(rho) = {predicted:.1} sweeps; the run managed {:.1} expansions per state, each costing {} relaxations.",
+                full.outcome(0.0),
+                per_state(f0),
+                fmt_count(full.nodes)
+            );
+        }
+    }
+}
+
+/// The grid bullet of "what differs and why".
+fn grid_notes(d: &mut String, grid: &GraphResult) {
+    if let (Some(g0), Some(g1)) = (grid.run(0.0), grid.run(1.0)) {
+        let _ = writeln!(
+            d,
+            "- **Grid: real pruning.** On the grid h_soft ranges from {:.1} to {:.1} over non-goal nodes (std {:.1}), so the heuristic does reorder the search: alpha = 0 expanded {} distinct states, alpha = 1 expanded {} (ratio {:.1}) of {} nodes. Mass also keeps flowing around the grid's many short cycles, so states are re-expanded: {:.0} expansions per state at alpha = 0, {:.0} at alpha = 1.",
+            grid.all_h.min,
+            grid.all_h.max,
+            grid.all_h.std,
+            fmt_count(g0.expanded),
+            fmt_count(g1.expanded),
+            g0.expanded as f64 / g1.expanded.max(1) as f64,
+            fmt_count(grid.nodes),
+            per_state(g0),
+            per_state(g1)
+        );
     }
 }
 
@@ -412,56 +620,53 @@ impl GraphResult {
 fn differences(plan: &Plan, quick: bool, full: &GraphResult, grid: &GraphResult) -> String {
     let mut d = String::new();
     let thesis_nodes = thesis_f64("/synthetic_fig_4_2/nodes").unwrap_or(20_000.0);
-    let exact_min = thesis_f64("/synthetic_fig_4_2/exact_matrix_inversion_cpu_minutes_over").unwrap_or(10.0);
+    let exact_min =
+        thesis_f64("/synthetic_fig_4_2/exact_matrix_inversion_cpu_minutes_over").unwrap_or(10.0);
+    let alpha0_min =
+        thesis_f64("/synthetic_fig_4_2/softstar_alpha_0_cpu_minutes_over").unwrap_or(26.0);
     let _ = writeln!(d, "### What differs and why\n");
     if quick {
         let _ = writeln!(
             d,
-            "- **Sizes.** This is a `--quick` run: the full graph has {} nodes, not the thesis's {thesis_nodes}, and the caps are {}; times are not comparable with the thesis's.",
-            full.nodes,
+            "- **Sizes.** This is a `--quick` run: the full graph has {} nodes, not the thesis's {}, and the cap is {} per run, so times are not comparable with the thesis's.",
+            fmt_count(full.nodes),
+            fmt_count(thesis_nodes as u64),
             fmt_seconds(plan.time_cap.as_secs_f64())
         );
     }
     let _ = writeln!(
         d,
-        "- **Exact inference.** Our dense solve of the {}-node full graph took {} against the thesis's over {exact_min} min of CPU time for the matrix inversion; the thesis's solver and hardware are not specified, ours is one multi-threaded dense solve on this machine.",
-        full.nodes,
-        fmt_seconds(full.exact.seconds)
+        "- **Exact inference.** Our dense LU solve of the {}-node full graph took {} against the thesis's over {exact_min} min of CPU time for the matrix inversion. The thesis's solver and hardware are not specified; ours factors in place with faer on all {} cores of this machine. Times are wall-clock with process CPU time in brackets (the thesis reports CPU time); SoftStar runs on one thread, the LU on all cores, and this machine is shared, so wall-clock times are noisy.",
+        fmt_count(full.nodes),
+        wall_cpu(full.exact.seconds, full.exact.cpu_seconds),
+        std::thread::available_parallelism().map_or(1, std::num::NonZero::get)
     );
-    let rel = full.all_h.std / full.all_h.mean.abs();
-    let (e0, e1) = (full.run(0.0), full.run(1.0));
-    let ratio = |a: Option<&Run>, b: Option<&Run>| match (a, b) {
-        (Some(a), Some(b)) if b.expanded > 0 => a.expanded as f64 / b.expanded as f64,
-        _ => f64::NAN,
-    };
+    full_graph_notes(&mut d, full, alpha0_min);
+    grid_notes(&mut d, grid);
+    for g in [full, grid] {
+        let slower: Vec<String> = g
+            .runs
+            .windows(2)
+            .filter(|w| w[1].converged && w[0].converged && w[1].expansions > w[0].expansions)
+            .map(|w| {
+                format!(
+                    "alpha = {} needed more expansions than alpha = {}",
+                    w[1].alpha, w[0].alpha
+                )
+            })
+            .collect();
+        if !slower.is_empty() {
+            let _ = writeln!(
+                d,
+                "- **Not monotone in alpha ({}).** {}: a tighter heuristic is not guaranteed to mean less work for this engine.",
+                g.title,
+                slower.join("; ")
+            );
+        }
+    }
     let _ = writeln!(
         d,
-        "- **Full graph: little pruning.** Every node has a direct edge to the goal, so h_soft is nearly the same everywhere (mean {:.3}, std {} over all nodes, {:.2} % of the mean). `alpha * h_soft` therefore shifts every priority by about the same amount and barely reorders the search; what it buys is a tighter termination bound (the unexplored mass is discounted by about e^(-alpha * {:.1})). Measured: alpha = 0 expanded {} distinct states ({} expansions), alpha = 1 expanded {} ({} expansions), a ratio of {:.1}.",
-        full.all_h.mean,
-        fmt_num(full.all_h.std),
-        100.0 * rel,
-        full.all_h.mean,
-        e0.map_or(0, |r| r.expanded),
-        e0.map_or(0, |r| r.expansions),
-        e1.map_or(0, |r| r.expanded),
-        e1.map_or(0, |r| r.expansions),
-        ratio(e0, e1)
-    );
-    let (g0, g1) = (grid.run(0.0), grid.run(1.0));
-    let _ = writeln!(
-        d,
-        "- **Grid: real pruning.** On the grid h_soft ranges from {:.2} to {:.2} (std {:.2}), so the heuristic does reorder the search: alpha = 0 expanded {} distinct states, alpha = 1 expanded {} (ratio {:.1}) of {} nodes.",
-        grid.all_h.min,
-        grid.all_h.max,
-        grid.all_h.std,
-        g0.map_or(0, |r| r.expanded),
-        g1.map_or(0, |r| r.expanded),
-        ratio(g0, g1),
-        grid.nodes
-    );
-    let _ = writeln!(
-        d,
-        "- **Cost distribution.** The thesis does not state how its random costs were drawn. Ours are `ln(out-degree) + Exponential(1)` (spectral radius {:.3} on the full graph, {:.3} on the grid; see `ioc_core::synthetic`), chosen before any timing. How long the unguided search needs depends on how fast path mass decays with length, i.e. on this spectral radius, so the alpha = 0 times are specific to this choice.",
+        "- **Cost distribution.** The thesis does not say how its random costs were drawn. Ours are `ln(out-degree) + Exponential(1)` (spectral radius {:.3} on the full graph, {:.3} on the grid; see `ioc_core::synthetic`), fixed before any timing. The alpha = 0 times depend on this choice through rho, as above.",
         full.exact.spectral_radius, grid.exact.spectral_radius
     );
     let _ = writeln!(
@@ -487,23 +692,23 @@ impl Experiment for Synthetic {
         let full = measure(
             ctx,
             "full",
-            format!("Full graph, n = {}", plan.full_nodes),
+            format!("Full graph, n = {}", fmt_count(u64::from(plan.full_nodes))),
             full_graph,
             full_graph.num_edges(),
             exact,
             plan.time_cap,
-        )?;
+        );
         let grid_graph = GridGraph::new(plan.grid_side, plan.grid_side, SEED_GRID);
         let exact = exact_grid(ctx, &grid_graph)?;
         let grid = measure(
             ctx,
             "grid",
-            format!("Grid, {0} x {0}", plan.grid_side),
+            format!("Grid, {0} x {0}", fmt_count(u64::from(plan.grid_side))),
             grid_graph,
             grid_graph.num_edges(),
             exact,
             plan.time_cap,
-        )?;
+        );
 
         let mut figures = Vec::new();
         for g in [&full, &grid] {
@@ -511,7 +716,10 @@ impl Experiment for Synthetic {
             // A figure that cannot be drawn must not lose the measurements: warn and go on.
             match g.chart().write_svg(&path, (900, 560)) {
                 Ok(()) => figures.push(path),
-                Err(e) => ctx.log(format!("warning: figure {} not written: {e:#}", path.display())),
+                Err(e) => ctx.log(format!(
+                    "warning: figure {} not written: {e:#}",
+                    path.display()
+                )),
             }
         }
 
@@ -527,9 +735,21 @@ impl Experiment for Synthetic {
             "grid": grid.json(&json!({ "width": grid_graph.width, "height": grid_graph.height, "seed": grid_graph.seed, "start": 0, "goal": grid_graph.goal_state() })),
         });
 
-        let drawn = |key: &str| figures.iter().any(|p| p.ends_with(format!("synthetic_{key}.svg")));
-        let markdown = markdown(ctx.quick, &plan, [(&full, drawn(full.key)), (&grid, drawn(grid.key))]);
-        Ok(ExperimentReport { markdown, json, figures })
+        let drawn = |key: &str| {
+            figures
+                .iter()
+                .any(|p| p.ends_with(format!("synthetic_{key}.svg")))
+        };
+        let markdown = markdown(
+            ctx.quick,
+            &plan,
+            [(&full, drawn(full.key)), (&grid, drawn(grid.key))],
+        );
+        Ok(ExperimentReport {
+            markdown,
+            json,
+            figures,
+        })
     }
 }
 
@@ -537,23 +757,43 @@ impl Experiment for Synthetic {
 /// was drawn.
 fn markdown(quick: bool, plan: &Plan, graphs: [(&GraphResult, bool); 2]) -> String {
     let [(full, _), (grid, _)] = graphs;
-    let t = |k: &str| thesis_f64(&format!("/synthetic_fig_4_2/{k}")).map_or_else(|| "?".to_owned(), |v| format!("{v}"));
+    let t = |k: &str| {
+        thesis_f64(&format!("/synthetic_fig_4_2/{k}")).map_or_else(
+            || "?".to_owned(),
+            |v| {
+                if v.fract() == 0.0 && v >= 1000.0 {
+                    fmt_count(v as u64)
+                } else {
+                    format!("{v}")
+                }
+            },
+        )
+    };
     let mut m = String::new();
-    let _ = writeln!(m, "## Synthetic inference comparison (thesis ch. 4, Figure 4.2)\n");
+    let _ = writeln!(
+        m,
+        "## Synthetic inference comparison (thesis ch. 4, Figure 4.2)\n"
+    );
     let _ = writeln!(
         m,
         "SoftStar with heuristic `alpha * h_soft` (exact h_soft from the exact solver), tolerance eps = {EPSILON} nats, time cap {} per run, on (a) a random full cost matrix (`FullGraph`, every node to every node, cost ln(n) + Exp(1)) and (b) a random 4-connected grid (`GridGraph`, cost ln(4) + Exp(1), corner to corner). The thesis ran (a) only.\n",
         fmt_seconds(plan.time_cap.as_secs_f64())
     );
     let _ = writeln!(m, "### Thesis beside ours\n");
-    let _ = writeln!(m, "| | thesis (full matrix, {} nodes) | ours: {} | ours: {} |", t("nodes"), full.title, grid.title);
+    let _ = writeln!(
+        m,
+        "| | thesis (full matrix, {} nodes) | ours: {} | ours: {} |",
+        t("nodes"),
+        full.title,
+        grid.title
+    );
     let _ = writeln!(m, "|---|---|---|---|");
     let _ = writeln!(
         m,
-        "| exact | over {} min CPU (matrix inversion) | {} (dense) | {} (sparse) |",
+        "| exact | over {} min CPU (matrix inversion) | dense LU: {} | sparse iteration: {} |",
         t("exact_matrix_inversion_cpu_minutes_over"),
-        fmt_seconds(full.exact.seconds),
-        fmt_seconds(grid.exact.seconds)
+        wall_cpu(full.exact.seconds, full.exact.cpu_seconds),
+        wall_cpu(grid.exact.seconds, grid.exact.cpu_seconds)
     );
     let _ = writeln!(
         m,
@@ -569,7 +809,11 @@ fn markdown(quick: bool, plan: &Plan, graphs: [(&GraphResult, bool); 2]) -> Stri
         full.tight_outcome(),
         grid.tight_outcome()
     );
-    let _ = writeln!(m, "| MCMC | over {} min CPU | not run | not run |", t("mcmc_cpu_minutes_over"));
+    let _ = writeln!(
+        m,
+        "| MCMC | over {} min CPU | not run | not run |",
+        t("mcmc_cpu_minutes_over")
+    );
     let _ = writeln!(
         m,
         "| spectral radius of the soft adjacency | not reported | {:.4} | {:.4} |\n",
@@ -580,10 +824,10 @@ fn markdown(quick: bool, plan: &Plan, graphs: [(&GraphResult, bool); 2]) -> Stri
             m,
             "### {}\n\n{} nodes, {} edges; exact ln Z = {:.6} in {}.\n",
             g.title,
-            g.nodes,
-            g.edges,
+            fmt_count(g.nodes),
+            fmt_count(g.edges),
             g.exact.log_partition,
-            fmt_seconds(g.exact.seconds)
+            wall_cpu(g.exact.seconds, g.exact.cpu_seconds)
         );
         m.push_str(&g.table());
         if drawn {
@@ -593,7 +837,10 @@ fn markdown(quick: bool, plan: &Plan, graphs: [(&GraphResult, bool); 2]) -> Stri
                 g.title, g.key
             );
         } else {
-            let _ = writeln!(m, "\n(No figure: no trace point had a finite, non-zero error.)\n");
+            let _ = writeln!(
+                m,
+                "\n(No figure: no trace point had a finite, non-zero error.)\n"
+            );
         }
     }
     m.push_str(&differences(plan, quick, full, grid));

@@ -2,7 +2,7 @@
 //! over all start-to-goal paths (thesis ch. 4, eq. 4.6), the reference every approximate
 //! engine is tested against.
 //!
-//! Semantics (path-probability MaxEnt, object (a) of the design notes): a path from the start to
+//! Semantics (path-probability `MaxEnt`, object (a) of the design notes): a path from the start to
 //! its *first* goal state has weight `exp(-sum of costs) * product of transition
 //! probabilities`; goal states are terminal. With the soft adjacency
 //! `A(s, t) = sum_a exp(-cost(s, a)) p(t | s, a)` (goal rows zero), the masses
@@ -63,9 +63,15 @@ pub struct ExactOptions {
 }
 
 impl Default for ExactOptions {
-    /// `max_states` 16,000,000, `tolerance` 1e-12, `max_iterations` 100,000, expected features on.
+    /// `max_states` 16,000,000, `tolerance` 1e-12, `max_iterations` 100,000, expected features
+    /// on.
     fn default() -> Self {
-        Self { max_states: 16_000_000, tolerance: 1e-12, max_iterations: 100_000, expected_features: true }
+        Self {
+            max_states: 16_000_000,
+            tolerance: 1e-12,
+            max_iterations: 100_000,
+            expected_features: true,
+        }
     }
 }
 
@@ -92,8 +98,22 @@ pub struct ExactSolution<S> {
     transitions: u64,
 }
 
+impl<S> ExactSolution<S> {
+    /// Transitions enumerated (out of all reachable non-goal states).
+    #[must_use]
+    pub fn transitions(&self) -> u64 {
+        self.transitions
+    }
+}
+
 impl<S: Copy + Eq + Hash> ExactSolution<S> {
-    fn new(states: Vec<S>, log_partition: f64, h_soft: Vec<f64>, d_soft: Vec<f64>, spectral_radius: f64) -> Self {
+    fn new(
+        states: Vec<S>,
+        log_partition: f64,
+        h_soft: Vec<f64>,
+        d_soft: Vec<f64>,
+        spectral_radius: f64,
+    ) -> Self {
         let index = index_map(&states);
         Self {
             states,
@@ -128,12 +148,6 @@ impl<S: Copy + Eq + Hash> ExactSolution<S> {
         self.index_of(s).map_or(f64::INFINITY, |i| self.d_soft[i])
     }
 
-    /// Transitions enumerated (out of all reachable non-goal states).
-    #[must_use]
-    pub fn transitions(&self) -> u64 {
-        self.transitions
-    }
-
     /// The solution as an [`Inference`]: bound `0`, converged, one trace point, every state's
     /// values, `expanded` = number of states.
     #[must_use]
@@ -142,7 +156,11 @@ impl<S: Copy + Eq + Hash> ExactSolution<S> {
             .states
             .iter()
             .zip(self.h_soft.iter().zip(&self.d_soft))
-            .map(|(&state, (&h_soft, &d_soft))| StateValues { state, d_soft, h_soft })
+            .map(|(&state, (&h_soft, &d_soft))| StateValues {
+                state,
+                d_soft,
+                h_soft,
+            })
             .collect();
         let expanded = self.states.len() as u64;
         Inference {
@@ -187,13 +205,19 @@ impl ExactEngine {
     /// A dense engine with default options.
     #[must_use]
     pub fn dense() -> Self {
-        Self { method: ExactMethod::Dense, options: ExactOptions::default() }
+        Self {
+            method: ExactMethod::Dense,
+            options: ExactOptions::default(),
+        }
     }
 
     /// A sparse engine with default options.
     #[must_use]
     pub fn sparse() -> Self {
-        Self { method: ExactMethod::Sparse, options: ExactOptions::default() }
+        Self {
+            method: ExactMethod::Sparse,
+            options: ExactOptions::default(),
+        }
     }
 
     /// Runs the configured method with the configured options.
@@ -211,7 +235,13 @@ impl ExactEngine {
 impl InferenceEngine for ExactEngine {
     type Error = Error;
     fn infer<G: Model>(&self, graph: &G, theta: &[f64]) -> Result<Inference<G::State>> {
-        let engine = Self { method: self.method, options: ExactOptions { expected_features: true, ..self.options.clone() } };
+        let engine = Self {
+            method: self.method,
+            options: ExactOptions {
+                expected_features: true,
+                ..self.options.clone()
+            },
+        };
         Ok(engine.solve(graph, theta)?.into_inference())
     }
 }
@@ -297,11 +327,18 @@ fn validate<G: TransitionFeatures>(graph: &G, theta: &[f64], options: &ExactOpti
     if theta.len() != graph.num_features() {
         return Err(Error::InvalidParameter {
             name: "theta",
-            reason: format!("has {} entries, the graph has {} features", theta.len(), graph.num_features()),
+            reason: format!(
+                "has {} entries, the graph has {} features",
+                theta.len(),
+                graph.num_features()
+            ),
         });
     }
     if let Some((i, x)) = theta.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-        return Err(Error::InvalidParameter { name: "theta", reason: format!("entry {i} is {x}, not finite") });
+        return Err(Error::InvalidParameter {
+            name: "theta",
+            reason: format!("entry {i} is {x}, not finite"),
+        });
     }
     if !(options.tolerance.is_finite() && options.tolerance > 0.0) {
         return Err(Error::InvalidParameter {
@@ -310,10 +347,16 @@ fn validate<G: TransitionFeatures>(graph: &G, theta: &[f64], options: &ExactOpti
         });
     }
     if options.max_iterations == 0 {
-        return Err(Error::InvalidParameter { name: "max_iterations", reason: "must be at least 1".into() });
+        return Err(Error::InvalidParameter {
+            name: "max_iterations",
+            reason: "must be at least 1".into(),
+        });
     }
     if options.max_states == 0 {
-        return Err(Error::InvalidParameter { name: "max_states", reason: "must be at least 1".into() });
+        return Err(Error::InvalidParameter {
+            name: "max_states",
+            reason: "must be at least 1".into(),
+        });
     }
     Ok(())
 }
@@ -357,7 +400,9 @@ where
                 continue;
             }
             if tr.log_prob.is_nan() {
-                return Err(Error::NonFinite { what: format!("log-probability of action {} in state {s:?}", tr.action) });
+                return Err(Error::NonFinite {
+                    what: format!("log-probability of action {} in state {s:?}", tr.action),
+                });
             }
             let j = match index.entry(tr.next) {
                 Entry::Occupied(e) => *e.get(),
@@ -376,7 +421,12 @@ where
             on_edge(i, &s, tr, j)?;
         }
     }
-    Ok(Reachable { states, index, goal, transitions })
+    Ok(Reachable {
+        states,
+        index,
+        goal,
+        transitions,
+    })
 }
 
 /// Caches the cost of the last action seen, for the outcomes of one action.
@@ -387,7 +437,10 @@ struct CostCache {
 
 impl CostCache {
     const fn new() -> Self {
-        Self { action: None, cost: 0.0 }
+        Self {
+            action: None,
+            cost: 0.0,
+        }
     }
 
     /// `ln(p) - cost(s, a)` of a transition; fails on a non-finite cost.
@@ -402,7 +455,9 @@ impl CostCache {
         if self.action != Some(tr.action) {
             let cost = graph.cost(s, tr.action, theta);
             if !cost.is_finite() {
-                return Err(Error::NonFinite { what: format!("cost {cost} of action {} in state {s:?}", tr.action) });
+                return Err(Error::NonFinite {
+                    what: format!("cost {cost} of action {} in state {s:?}", tr.action),
+                });
             }
             self.action = Some(tr.action);
             self.cost = cost;
@@ -415,9 +470,14 @@ impl CostCache {
 /// floating-point sum does not depend on the thread count).
 const FEATURE_CHUNK: usize = 256;
 
-/// `E[f] = sum over transitions (s, a, t) of exp(-d(s) - cost(s, a) + ln p - h(t) + log Z) f(s, a)`
-/// (eq. 4.4), over relevant `s` and `t`.
-fn expected_features<G>(graph: &G, theta: &[f64], solution: &ExactSolution<G::State>, goal: &[bool]) -> Result<Vec<f64>>
+/// `E[f] = sum over transitions (s, a, t) of exp(-d(s) - cost(s, a) + ln p - h(t) - log Z) f(s, a)`
+/// (eq. 4.4, where `d_soft(goal) = -log Z`), over relevant `s` and `t`.
+fn expected_features<G>(
+    graph: &G,
+    theta: &[f64],
+    solution: &ExactSolution<G::State>,
+    goal: &[bool],
+) -> Result<Vec<f64>>
 where
     G: Successors + TransitionFeatures + Sync,
 {
@@ -439,14 +499,16 @@ where
                     buf.clear();
                     graph.successors(s, buf);
                     let mut cache = CostCache::new();
-                    let base = log_z - solution.d_soft[i];
+                    let base = -log_z - solution.d_soft[i];
                     let mut current: Option<ActionId> = None;
                     let mut weight = 0.0;
                     for tr in buf.iter() {
                         if tr.log_prob == f64::NEG_INFINITY {
                             continue;
                         }
-                        let Some(t) = solution.index_of(&tr.next) else { continue };
+                        let Some(t) = solution.index_of(&tr.next) else {
+                            continue;
+                        };
                         if current != Some(tr.action) {
                             if let Some(a) = current {
                                 add_features(graph, s, a, weight, f, &mut acc);
@@ -475,11 +537,18 @@ where
 }
 
 #[inline]
-fn add_features<G: TransitionFeatures>(graph: &G, s: &G::State, a: ActionId, weight: f64, f: &mut [f64], acc: &mut [f64]) {
+fn add_features<G: TransitionFeatures>(
+    graph: &G,
+    s: &G::State,
+    a: ActionId,
+    weight: f64,
+    f: &mut [f64],
+    acc: &mut [f64],
+) {
     if weight == 0.0 {
         return;
     }
-    f.iter_mut().for_each(|x| *x = 0.0);
+    f.fill(0.0);
     graph.features(s, a, f);
     for (t, x) in acc.iter_mut().zip(f.iter()) {
         *t += weight * x;
@@ -509,12 +578,17 @@ where
 
 /// The error for a start state from which no goal can be reached.
 fn unreachable<S: Debug>(start: &S) -> Error {
-    Error::GoalUnreachable { start: format!("{start:?}") }
+    Error::GoalUnreachable {
+        start: format!("{start:?}"),
+    }
 }
 
 /// Marks the states that can reach a goal, by a reverse breadth-first search from the goals over
 /// `predecessors(t)`, which must call its callback for every predecessor index of `t`.
-fn co_reachable(goal: &[bool], mut predecessors: impl FnMut(usize, &mut dyn FnMut(usize))) -> Vec<bool> {
+fn co_reachable(
+    goal: &[bool],
+    mut predecessors: impl FnMut(usize, &mut dyn FnMut(usize)),
+) -> Vec<bool> {
     let mut marked = goal.to_vec();
     let mut queue: Vec<usize> = (0..goal.len()).filter(|&i| goal[i]).collect();
     while let Some(t) = queue.pop() {
@@ -544,6 +618,13 @@ fn compact(relevant: &[bool]) -> (Vec<u32>, Vec<u32>) {
 
 /// The Divergent error with a spectral radius reported as at least 1.
 fn divergent(spectral_radius: f64, detail: String) -> Error {
-    let spectral_radius = if spectral_radius.is_nan() { f64::INFINITY } else { spectral_radius.max(1.0) };
-    Error::Divergent { spectral_radius, detail }
+    let spectral_radius = if spectral_radius.is_nan() {
+        f64::INFINITY
+    } else {
+        spectral_radius.max(1.0)
+    };
+    Error::Divergent {
+        spectral_radius,
+        detail,
+    }
 }
