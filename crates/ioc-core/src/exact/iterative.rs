@@ -14,6 +14,10 @@ use crate::error::{Error, Result};
 use crate::graph::{Successors, TransitionFeatures};
 use crate::numerics::LogSumExp;
 
+/// Largest `|ln A(s, t)|` for which the spectral estimate uses the soft adjacency itself; beyond
+/// it, the rescaled factors (same spectrum, always in range, but a Perron vector spread over as
+/// many orders of magnitude as the masses, so the estimate converges slowly).
+const UNSCALED_LOG_WEIGHT: f64 = 300.0;
 /// Re-anchor the per-state scales when a scaled mass exceeds this.
 const RESCALE_ABOVE: f64 = 1e150;
 /// Sweeps between the divergence checks of the Gauss–Seidel iteration.
@@ -59,6 +63,7 @@ where
 {
     let started = Instant::now();
     validate(graph, theta, options)?;
+    let tick = |w: &str| eprintln!("[t] {w} {:.3}", started.elapsed().as_secs_f64());
 
     let (reach, full) = enumerate_csr(graph, theta, options.max_states)?;
     let all = reach.states.len();
@@ -85,18 +90,33 @@ where
         .iter()
         .map(|&g| if g { 0.0 } else { f64::NEG_INFINITY })
         .collect();
+    tick("csr");
     let mut backward = Scaled::prepare(&forward, &reverse, sources);
     let budget = (2_000_000_000 / (forward.col.len() + n).max(1))
         .clamp(50, 2000)
         .min(options.max_iterations);
-    let spectral = spectral_radius(
-        &ScaledRows {
-            rows: &forward,
-            factor: &backward.factor,
-        },
-        budget,
-        1e-9,
-    );
+    let spectral = if forward.logw.iter().all(|w| w.abs() <= UNSCALED_LOG_WEIGHT) {
+        let weight: Vec<f64> = forward.logw.iter().map(|w| w.exp()).collect();
+        spectral_radius(
+            &ScaledRows {
+                rows: &forward,
+                factor: &weight,
+            },
+            budget,
+            1e-9,
+        )
+    } else {
+        spectral_radius(
+            &ScaledRows {
+                rows: &forward,
+                factor: &backward.factor,
+            },
+            budget,
+            1e-9,
+        )
+    };
+    tick("spectral");
+    eprintln!("{spectral:?}");
     if spectral.divergent() {
         return Err(divergent(
             spectral.estimate.max(spectral.lower),
@@ -105,9 +125,18 @@ where
             ),
         ));
     }
+    // The estimate enters the stopping rule only once it has settled.
     let rho = spectral.estimate;
-    backward.iterate(&forward, options, rho, "exact::sparse (masses to the goal)")?;
+    let rate = if spectral.converged { rho } else { 0.0 };
+    backward.iterate(
+        &forward,
+        options,
+        rate,
+        rho,
+        "exact::sparse (masses to the goal)",
+    )?;
 
+    tick("backward");
     // Forward masses: y(t) depends on its predecessors (rows of `reverse`).
     let mut sources = vec![f64::NEG_INFINITY; n];
     sources[0] = 0.0;
@@ -115,10 +144,12 @@ where
     onward.iterate(
         &reverse,
         options,
+        rate,
         rho,
         "exact::sparse (masses from the start)",
     )?;
 
+    tick("forward");
     let h_soft: Vec<f64> = (0..n)
         .map(|i| if goal[i] { 0.0 } else { -backward.log_mass(i) })
         .collect();
@@ -247,8 +278,8 @@ impl Csr {
     }
 }
 
-/// The scaled factors `A(s, t) e^{sigma(t) - sigma(s)}`: similar to the soft adjacency, so they
-/// have its spectrum.
+/// Rows with one weight per edge: the soft adjacency itself, or the scaled factors
+/// `A(s, t) e^{sigma(t) - sigma(s)}` (similar to it, so with the same spectrum).
 struct ScaledRows<'a> {
     rows: &'a Csr,
     factor: &'a [f64],
@@ -419,10 +450,12 @@ impl Scaled {
     }
 
     /// Gauss–Seidel sweeps until the estimated remaining relative error is below the tolerance.
+    /// `rate` is a known bound on the contraction (0 if none); `rho` is only reported.
     fn iterate(
         &mut self,
         rows: &Csr,
         options: &ExactOptions,
+        rate: f64,
         rho: f64,
         method: &'static str,
     ) -> Result<()> {
@@ -459,8 +492,9 @@ impl Scaled {
             } else {
                 0.0
             };
-            let r = rho.max(observed).clamp(0.0, 1.0 - 1e-9);
+            let r = rate.max(observed).clamp(0.0, 1.0 - 1e-9);
             if delta <= NOISE || delta * (r / (1.0 - r)).max(1.0) <= options.tolerance {
+                eprintln!("sweeps {sweep} delta {delta:e} r {r}");
                 return Ok(());
             }
             previous = delta;

@@ -117,7 +117,7 @@ where
 
     // 4. Spectral radius of A' (goals are sinks, so they do not matter).
     let spectral = spectral_radius(
-        &DenseRows { matrix: &matrix, n },
+        &DenseRows::new(&matrix, &system.d),
         options.max_iterations.min(DENSE_POWER_ITERATIONS),
         DENSE_SPECTRAL_TOLERANCE,
     );
@@ -699,14 +699,38 @@ fn dijkstra_dense(matrix: &[f64]) -> Vec<f64> {
     d
 }
 
+/// Spread of hard distances up to which the dense spectral estimate runs in the basis of `A`
+/// itself (scaling by `e^{-d}` and `e^{d}` stays in range).
+const UNSCALED_SPREAD: f64 = 600.0;
+
 /// The rows of `A'` read from `K = (I - A')^T`, stored column-major: row `j` of `A'` is
-/// `e_j - K[:, j]`.
+/// `e_j - K[:, j]`. With `basis`, products are taken with `A = D^{-1} A' D`
+/// (`D = diag(e^{-d})`) instead: the same spectrum, but the Perron vector of `A'` is scaled by
+/// `e^{-d}`, which spreads it over many orders of magnitude on graphs with long paths and slows
+/// the power iteration down, while `A`'s usually is not.
 struct DenseRows<'a> {
     matrix: &'a [f64],
     n: usize,
+    /// `(e^{-d}, e^{d})`, when the spread of `d` allows.
+    basis: Option<(Vec<f64>, Vec<f64>)>,
 }
 
-impl DenseRows<'_> {
+impl<'a> DenseRows<'a> {
+    fn new(matrix: &'a [f64], d: &[f64]) -> Self {
+        let spread = d.iter().fold(0.0f64, |a, &x| a.max(x));
+        let basis = (spread <= UNSCALED_SPREAD).then(|| {
+            (
+                d.iter().map(|x| (-x).exp()).collect(),
+                d.iter().map(|x| x.exp()).collect(),
+            )
+        });
+        Self {
+            matrix,
+            n: d.len(),
+            basis,
+        }
+    }
+
     fn column(&self, j: usize) -> &[f64] {
         &self.matrix[j * self.n..(j + 1) * self.n]
     }
@@ -725,7 +749,33 @@ impl Rows for DenseRows<'_> {
         nonzero.then_some(i)
     }
     fn row_dot(&self, j: usize, v: &[f64]) -> f64 {
-        v[j] - fast_dot(self.column(j), v)
+        match &self.basis {
+            None => v[j] - fast_dot(self.column(j), v),
+            Some((down, up)) => {
+                let scaled: Vec<f64> = v.iter().zip(down).map(|(x, s)| x * s).collect();
+                up[j] * (scaled[j] - fast_dot(self.column(j), &scaled))
+            }
+        }
+    }
+    fn product(&self, component: &[u32], v: &[f64], w: &mut [f64], parallel: bool) {
+        let (u, up) = match &self.basis {
+            None => (v.to_vec(), None),
+            Some((down, up)) => (v.iter().zip(down).map(|(x, s)| x * s).collect(), Some(up)),
+        };
+        let row = |s: u32| {
+            let j = s as usize;
+            let a = u[j] - fast_dot(self.column(j), &u);
+            up.map_or(a, |up| up[j] * a)
+        };
+        if parallel {
+            w.par_iter_mut()
+                .zip(component.par_iter())
+                .for_each(|(wi, &s)| *wi = row(s));
+        } else {
+            for (wi, &s) in w.iter_mut().zip(component) {
+                *wi = row(s);
+            }
+        }
     }
 }
 
