@@ -116,7 +116,7 @@ impl<S: Copy + Eq + std::fmt::Debug> Demonstration<S> {
         let mut total = vec![0.0; k];
         let mut f = vec![0.0; k];
         for (s, &a) in self.states.iter().zip(&self.actions) {
-            f.iter_mut().for_each(|x| *x = 0.0);
+            f.fill(0.0);
             graph.features(s, a, &mut f);
             for (t, x) in total.iter_mut().zip(&f) {
                 *t += x;

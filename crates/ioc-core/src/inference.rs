@@ -62,7 +62,7 @@ impl<S> Inference<S> {
 }
 
 /// An inference engine: turns a model and cost weights into an [`Inference`] with expected
-/// feature counts. The MaxEnt learner is generic over this trait.
+/// feature counts. The `MaxEnt` learner is generic over this trait.
 pub trait InferenceEngine: Sync {
     /// The engine's error type.
     type Error: std::error::Error + Send + Sync + 'static;

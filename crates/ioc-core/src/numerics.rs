@@ -43,7 +43,7 @@ pub fn log_sub_exp(a: f64, b: f64) -> f64 {
 #[must_use]
 pub fn log_sum_exp(xs: &[f64]) -> f64 {
     let max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if max == f64::NEG_INFINITY || max == f64::INFINITY || max.is_nan() {
+    if max.is_infinite() || max.is_nan() {
         return if xs.iter().any(|x| x.is_nan()) {
             f64::NAN
         } else {
@@ -126,105 +126,6 @@ impl LogSumExp {
     }
 }
 
-/// A running sum of non-negative terms, kept in log space, that also supports removal of
-/// previously added terms (as SoftStar's bound does when a state leaves the queue).
-///
-/// The sum is stored as `e^shift * linear`. Removals subtract in linear space; because a
-/// difference of nearly equal sums loses relative precision, the accumulator counts how much
-/// it has cancelled and reports [`RunningLogSum::needs_refresh`] so the owner can recompute it
-/// exactly from its terms. The value never goes below zero from rounding.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RunningLogSum {
-    shift: f64,
-    linear: f64,
-    /// Largest `linear` seen since the last refresh: the scale of accumulated rounding error.
-    peak: f64,
-}
-
-impl Default for RunningLogSum {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl RunningLogSum {
-    /// The empty sum.
-    #[must_use]
-    pub const fn new() -> Self {
-        Self {
-            shift: f64::NEG_INFINITY,
-            linear: 0.0,
-            peak: 0.0,
-        }
-    }
-
-    /// Resets to an exactly known value `ln S`.
-    pub fn reset(&mut self, log_value: f64) {
-        if log_value == f64::NEG_INFINITY || log_value.is_nan() {
-            *self = Self::new();
-        } else {
-            self.shift = log_value;
-            self.linear = 1.0;
-            self.peak = 1.0;
-        }
-    }
-
-    /// Adds `e^x`.
-    #[inline]
-    pub fn add(&mut self, x: f64) {
-        if x == f64::NEG_INFINITY {
-            return;
-        }
-        if self.shift == f64::NEG_INFINITY || x > self.shift + 30.0 {
-            // Re-anchor at the new, much larger term; older rounding noise shrinks with it.
-            let old = if self.shift == f64::NEG_INFINITY {
-                0.0
-            } else {
-                (self.shift - x).exp()
-            };
-            self.linear = self.linear * old + 1.0;
-            self.peak = self.peak * old + 1.0;
-            self.shift = x;
-        } else {
-            self.linear += (x - self.shift).exp();
-        }
-        if self.linear > self.peak {
-            self.peak = self.linear;
-        }
-    }
-
-    /// Removes `e^x`, a term added earlier.
-    #[inline]
-    pub fn remove(&mut self, x: f64) {
-        if x == f64::NEG_INFINITY || self.shift == f64::NEG_INFINITY {
-            return;
-        }
-        self.linear -= (x - self.shift).exp();
-        if self.linear < 0.0 {
-            self.linear = 0.0;
-        }
-    }
-
-    /// `ln` of the current sum (`-inf` when empty).
-    #[must_use]
-    pub fn value(&self) -> f64 {
-        if self.linear <= 0.0 {
-            f64::NEG_INFINITY
-        } else {
-            self.shift + self.linear.ln()
-        }
-    }
-
-    /// Whether cancellation may have cost more than ~1e-6 relative accuracy, so that the owner
-    /// should recompute the sum from its terms and [`reset`](Self::reset) it.
-    #[must_use]
-    pub fn needs_refresh(&self) -> bool {
-        // Each add/remove contributes ~1e-16 * peak of absolute error; after cancelling to
-        // below 1e-8 of the peak the relative error could exceed ~1e-6 after many operations.
-        self.linear < self.peak * 1e-8
-    }
-}
-
 /// Dot product `theta . f`.
 #[inline]
 #[must_use]
@@ -239,6 +140,15 @@ mod tests {
 
     fn close(a: f64, b: f64, tol: f64) -> bool {
         (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+    }
+
+    /// Equal infinities, or finite and close.
+    fn same(a: f64, b: f64) -> bool {
+        if a.is_infinite() || b.is_infinite() {
+            a.to_bits() == b.to_bits()
+        } else {
+            close(a, b, 1e-12)
+        }
     }
 
     #[test]
@@ -269,26 +179,10 @@ mod tests {
             let mut acc = LogSumExp::new();
             for &x in &xs { acc.add(x); }
             let batch = log_sum_exp(&xs);
-            prop_assert!(batch == acc.value() || close(batch, acc.value(), 1e-12));
+            prop_assert!(same(batch, acc.value()));
             let mut pairwise = f64::NEG_INFINITY;
             for &x in &xs { pairwise = log_add_exp(pairwise, x); }
-            prop_assert!(batch == pairwise || close(batch, pairwise, 1e-12));
-        }
-
-        #[test]
-        fn running_sum_with_removals(xs in proptest::collection::vec(-50.0f64..50.0, 1..40), keep in 0usize..40) {
-            let keep = keep.min(xs.len());
-            let mut run = RunningLogSum::new();
-            for &x in &xs { run.add(x); }
-            for &x in &xs[keep..] { run.remove(x); }
-            let exact = log_sum_exp(&xs[..keep]);
-            let got = run.value();
-            prop_assert!(got.is_finite() || got == f64::NEG_INFINITY);
-            if !run.needs_refresh() && exact.is_finite() {
-                prop_assert!(close(got, exact, 1e-6), "{got} vs {exact}");
-            }
-            run.reset(exact);
-            prop_assert!(exact == f64::NEG_INFINITY || close(run.value(), exact, 1e-15));
+            prop_assert!(same(batch, pairwise));
         }
 
         #[test]

@@ -24,35 +24,42 @@ const RESCALE_ABOVE: f64 = 1e150;
 const CHECK_EVERY: usize = 64;
 /// Relative changes below this are rounding noise.
 const NOISE: f64 = 64.0 * f64::EPSILON;
+/// Multiply-adds the spectral estimate may spend per component (its iteration count is this
+/// over the number of edges, within `50..=2000`).
+const SPECTRAL_WORK: usize = 400_000_000;
 
 /// Exact inference by iteration, for large sparse graphs (millions of states and edges).
 ///
 /// Enumerates the reachable states breadth-first, storing each transition once as
-/// `(target, ln p - cost)` in compressed rows (`12` bytes per transition, twice: forward and
-/// reversed), keeps the states that can reach a goal, and solves the backward fixed point
-/// `x(s) = [s goal] + sum_t A(s, t) x(t)` and the forward one
+/// `(target, ln p - cost)` in compressed rows, keeps the states that can reach a goal, and
+/// solves the backward fixed point `x(s) = [s goal] + sum_t A(s, t) x(t)` and the forward one
 /// `y(t) = [t = start] + sum_s A(s, t) y(s)` by Gauss–Seidel sweeps:
 ///
 /// - sweeps visit states in order of increasing hard distance (Dijkstra from the goals over
 ///   reversed edges, resp. from the start; negative lengths are clamped to 0, which only affects
-///   the order), so one sweep propagates mass along near-optimal paths;
+///   the order), so one sweep propagates mass along near-optimal paths; each direction keeps
+///   its rows renumbered in its sweep order, so sweeps read memory sequentially;
 /// - the first sweep runs in log space and its result `sigma(s)` becomes a per-state scale:
 ///   later sweeps update `x~(s) = x(s) e^{-sigma(s)}` (starting at 1) with precomputed factors
-///   `A(s, t) e^{sigma(t) - sigma(s)}`, so masses like `e^{-3000}` never underflow and the linear
-///   sweeps cost one multiply-add per edge. Scales are re-anchored if a scaled mass passes
-///   `1e150`;
+///   `A(s, t) e^{sigma(t) - sigma(s)}`, so masses like `e^{-3000}` never underflow (nor
+///   overflow from path entropy) and the linear sweeps cost one multiply-add per edge. Scales
+///   are re-anchored if a scaled mass passes `1e150`. Negative costs need no special case:
+///   the log-space sweep and the scales handle any sign;
 /// - iteration stops when the largest relative change of a sweep, times `r / (1 - r)` (the
-///   remaining error of a geometric tail, `r` the larger of the estimated spectral radius and
-///   the observed contraction), is at most `options.tolerance`.
+///   remaining error of a geometric tail, `r` the larger of the settled spectral-radius
+///   estimate and the observed contraction), is at most `options.tolerance`.
 ///
 /// The spectral radius of the soft adjacency on the relevant states is estimated first
 /// (strongly connected components, then power iteration with Collatz–Wielandt bounds on each,
-/// capped at about `2e9` multiply-adds per component); a rigorous or settled
-/// estimate `>= 1` gives [`Error::Divergent`], as do masses that overflow or keep growing.
-/// More than `options.max_iterations` sweeps in one direction give [`Error::NotConverged`].
+/// capped at about `4e8` multiply-adds per component, so on very large graphs it is an estimate
+/// that may not have settled); a rigorous or settled estimate `>= 1` gives
+/// [`Error::Divergent`], as do masses that overflow or keep growing. More than
+/// `options.max_iterations` sweeps in one direction give [`Error::NotConverged`].
 ///
-/// Memory `O(states + transitions)`; time `O(transitions)` per sweep. Other errors as for
-/// [`dense`](super::dense).
+/// Memory `O(states + transitions)`: about 100 bytes per transition at the peak (the rows, their
+/// reverse and one renumbered copy per direction with its factors). Time `O(transitions)` per
+/// sweep; a 1000 x 1000 grid (1e6 states, 4e6 transitions) takes about 15 s on 2 cores.
+/// Other errors as for [`dense`](super::dense).
 pub fn sparse<G>(
     graph: &G,
     theta: &[f64],
@@ -63,7 +70,6 @@ where
 {
     let started = Instant::now();
     validate(graph, theta, options)?;
-    let tick = |w: &str| eprintln!("[t] {w} {:.3}", started.elapsed().as_secs_f64());
 
     let (reach, full) = enumerate_csr(graph, theta, options.max_states)?;
     let all = reach.states.len();
@@ -85,21 +91,32 @@ where
     let reverse = forward.transpose(n);
     let goal: Vec<bool> = kept.iter().map(|&i| reach.goal[i as usize]).collect();
 
-    // Backward masses: x(s) depends on its successors (rows of `forward`).
+    // Backward masses: x(s) depends on its successors (rows of `forward`); forward masses:
+    // y(t) depends on its predecessors (rows of `reverse`).
     let sources: Vec<f64> = goal
         .iter()
         .map(|&g| if g { 0.0 } else { f64::NEG_INFINITY })
         .collect();
-    tick("csr");
-    let mut backward = Scaled::prepare(&forward, &reverse, sources);
-    let budget = (2_000_000_000 / (forward.col.len() + n).max(1))
+    let mut backward = Scaled::prepare(&forward, &reverse, &sources);
+    let mut sources = vec![f64::NEG_INFINITY; n];
+    sources[0] = 0.0;
+    let mut onward = Scaled::prepare(&reverse, &forward, &sources);
+    let edges = forward.col.len();
+    drop((forward, reverse));
+
+    let budget = (SPECTRAL_WORK / (edges + n).max(1))
         .clamp(50, 2000)
         .min(options.max_iterations);
-    let spectral = if forward.logw.iter().all(|w| w.abs() <= UNSCALED_LOG_WEIGHT) {
-        let weight: Vec<f64> = forward.logw.iter().map(|w| w.exp()).collect();
+    let spectral = if backward
+        .rows
+        .logw
+        .iter()
+        .all(|w| w.abs() <= UNSCALED_LOG_WEIGHT)
+    {
+        let weight: Vec<f64> = backward.rows.logw.iter().map(|w| w.exp()).collect();
         spectral_radius(
             &ScaledRows {
-                rows: &forward,
+                rows: &backward.rows,
                 factor: &weight,
             },
             budget,
@@ -108,15 +125,13 @@ where
     } else {
         spectral_radius(
             &ScaledRows {
-                rows: &forward,
+                rows: &backward.rows,
                 factor: &backward.factor,
             },
             budget,
             1e-9,
         )
     };
-    tick("spectral");
-    eprintln!("{spectral:?}");
     if spectral.divergent() {
         return Err(divergent(
             spectral.estimate.max(spectral.lower),
@@ -128,28 +143,9 @@ where
     // The estimate enters the stopping rule only once it has settled.
     let rho = spectral.estimate;
     let rate = if spectral.converged { rho } else { 0.0 };
-    backward.iterate(
-        &forward,
-        options,
-        rate,
-        rho,
-        "exact::sparse (masses to the goal)",
-    )?;
+    backward.iterate(options, rate, rho, "exact::sparse (masses to the goal)")?;
+    onward.iterate(options, rate, rho, "exact::sparse (masses from the start)")?;
 
-    tick("backward");
-    // Forward masses: y(t) depends on its predecessors (rows of `reverse`).
-    let mut sources = vec![f64::NEG_INFINITY; n];
-    sources[0] = 0.0;
-    let mut onward = Scaled::prepare(&reverse, &forward, sources);
-    onward.iterate(
-        &reverse,
-        options,
-        rate,
-        rho,
-        "exact::sparse (masses from the start)",
-    )?;
-
-    tick("forward");
     let h_soft: Vec<f64> = (0..n)
         .map(|i| if goal[i] { 0.0 } else { -backward.log_mass(i) })
         .collect();
@@ -372,33 +368,55 @@ fn dijkstra_order(expand: &Csr, source: &[f64]) -> Vec<u32> {
 }
 
 /// One linear fixed point `m(s) = b(s) + sum_{e in row s} w_e m(col_e)`, kept as
-/// `m(s) = e^{sigma(s)} x(s)`.
+/// `m(s) = e^{sigma(s)} x(s)`, with the states renumbered in sweep order (so that sweeps read
+/// the rows sequentially).
 struct Scaled {
-    order: Vec<u32>,
-    /// `ln b(s)` (`-inf` where there is no source term).
+    /// The rows in sweep order: row `k` is state `order[k]`, targets renumbered likewise.
+    rows: Csr,
+    /// `position[s]`: the sweep position of state `s`.
+    position: Vec<u32>,
+    /// `ln b` by sweep position (`-inf` where there is no source term).
     source: Vec<f64>,
     sigma: Vec<f64>,
-    /// `w_e e^{sigma(col_e) - sigma(s)}` for every edge of `rows`.
+    /// `w_e e^{sigma(col_e) - sigma(k)}` for every edge of `rows`.
     factor: Vec<f64>,
-    /// `b(s) e^{-sigma(s)}`.
+    /// `b(k) e^{-sigma(k)}`.
     rhs: Vec<f64>,
     x: Vec<f64>,
 }
 
 impl Scaled {
-    /// Orders the states, runs one log-space sweep to get the scales and precomputes factors.
-    fn prepare(rows: &Csr, expand: &Csr, source: Vec<f64>) -> Self {
-        let order = dijkstra_order(expand, &source);
+    /// Orders the states, renumbers the rows in that order, runs one log-space sweep to get the
+    /// scales and precomputes the factors.
+    fn prepare(rows: &Csr, expand: &Csr, source: &[f64]) -> Self {
+        let order = dijkstra_order(expand, source);
         let n = source.len();
-        let mut sigma = vec![f64::NEG_INFINITY; n];
+        let mut position = vec![0u32; n];
+        for (k, &s) in order.iter().enumerate() {
+            position[s as usize] = k as u32;
+        }
+        let mut permuted = Csr {
+            start: Vec::with_capacity(n + 1),
+            col: Vec::with_capacity(rows.col.len()),
+            logw: Vec::with_capacity(rows.col.len()),
+        };
+        permuted.start.push(0);
         for &s in &order {
-            let s = s as usize;
-            let mut acc = LogSumExp::new();
-            acc.add(source[s]);
-            for e in rows.row(s) {
-                acc.add(rows.logw[e] + sigma[rows.col[e] as usize]);
+            for e in rows.row(s as usize) {
+                permuted.col.push(position[rows.col[e] as usize]);
+                permuted.logw.push(rows.logw[e]);
             }
-            sigma[s] = acc.value();
+            permuted.start.push(permuted.col.len());
+        }
+        let source: Vec<f64> = order.iter().map(|&s| source[s as usize]).collect();
+        let mut sigma = vec![f64::NEG_INFINITY; n];
+        for k in 0..n {
+            let mut acc = LogSumExp::new();
+            acc.add(source[k]);
+            for e in permuted.row(k) {
+                acc.add(permuted.logw[e] + sigma[permuted.col[e] as usize]);
+            }
+            sigma[k] = acc.value();
         }
         // Only states reached by no settled dependency (none, for relevant states) stay at -inf.
         for v in &mut sigma {
@@ -406,44 +424,48 @@ impl Scaled {
                 *v = 0.0;
             }
         }
+        let edges = permuted.col.len();
         let mut scaled = Self {
-            order,
+            rows: permuted,
+            position,
             source,
             sigma,
-            factor: vec![0.0; rows.col.len()],
+            factor: vec![0.0; edges],
             rhs: vec![0.0; n],
             x: vec![1.0; n],
         };
-        scaled.rescale(rows);
+        scaled.rescale();
         scaled
     }
 
     /// Recomputes factors and scaled sources for the current `sigma` and resets `x` to 1.
-    fn rescale(&mut self, rows: &Csr) {
-        for s in 0..self.sigma.len() {
-            let sigma_s = self.sigma[s];
-            for e in rows.row(s) {
-                self.factor[e] = (rows.logw[e] + self.sigma[rows.col[e] as usize] - sigma_s).exp();
+    fn rescale(&mut self) {
+        for k in 0..self.sigma.len() {
+            let sigma_k = self.sigma[k];
+            for e in self.rows.row(k) {
+                self.factor[e] =
+                    (self.rows.logw[e] + self.sigma[self.rows.col[e] as usize] - sigma_k).exp();
             }
-            self.rhs[s] = (self.source[s] - sigma_s).exp();
+            self.rhs[k] = (self.source[k] - sigma_k).exp();
         }
         self.x.iter_mut().for_each(|x| *x = 1.0);
     }
 
     /// Folds the current `x` into `sigma` and rescales.
-    fn reanchor(&mut self, rows: &Csr) {
+    fn reanchor(&mut self) {
         for (sigma, &x) in self.sigma.iter_mut().zip(&self.x) {
             if x > 0.0 && x.is_finite() {
                 *sigma += x.ln();
             }
         }
-        self.rescale(rows);
+        self.rescale();
     }
 
-    /// `ln m(s)`.
+    /// `ln m(s)` of state `s` (original numbering).
     fn log_mass(&self, s: usize) -> f64 {
-        if self.x[s] > 0.0 {
-            self.sigma[s] + self.x[s].ln()
+        let k = self.position[s] as usize;
+        if self.x[k] > 0.0 {
+            self.sigma[k] + self.x[k].ln()
         } else {
             f64::NEG_INFINITY
         }
@@ -453,7 +475,6 @@ impl Scaled {
     /// `rate` is a known bound on the contraction (0 if none); `rho` is only reported.
     fn iterate(
         &mut self,
-        rows: &Csr,
         options: &ExactOptions,
         rate: f64,
         rho: f64,
@@ -466,11 +487,10 @@ impl Scaled {
         for sweep in 1..=options.max_iterations {
             delta = 0.0;
             let mut largest = 0.0f64;
-            for &s in &self.order {
-                let s = s as usize;
+            for s in 0..self.x.len() {
                 let mut acc = self.rhs[s];
-                for e in rows.row(s) {
-                    acc += self.factor[e] * self.x[rows.col[e] as usize];
+                for e in self.rows.row(s) {
+                    acc += self.factor[e] * self.x[self.rows.col[e] as usize];
                 }
                 let old = self.x[s];
                 let change = (acc - old).abs();
@@ -494,12 +514,11 @@ impl Scaled {
             };
             let r = rate.max(observed).clamp(0.0, 1.0 - 1e-9);
             if delta <= NOISE || delta * (r / (1.0 - r)).max(1.0) <= options.tolerance {
-                eprintln!("sweeps {sweep} delta {delta:e} r {r}");
                 return Ok(());
             }
             previous = delta;
             if largest > RESCALE_ABOVE {
-                self.reanchor(rows);
+                self.reanchor();
             }
             if sweep % CHECK_EVERY == 0 {
                 stalled = if delta > 1e-6 && delta >= 0.999 * checkpoint {

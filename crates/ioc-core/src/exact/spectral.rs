@@ -146,6 +146,8 @@ fn cyclic_components<R: Rows>(rows: &R) -> Vec<Vec<u32>> {
                         }
                     }
                     if component.len() > 1 || self_loop[v] {
+                        // In index order, so products read rows and vectors sequentially.
+                        component.sort_unstable();
                         components.push(component);
                     }
                 }
