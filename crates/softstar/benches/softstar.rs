@@ -63,9 +63,19 @@ fn bench_queue(c: &mut Criterion) {
 }
 
 /// Total order on finite priorities for the `priority-queue` crate.
-#[derive(Clone, Copy, PartialEq, PartialOrd)]
+#[derive(Clone, Copy)]
 struct Ordered(f64);
+impl PartialEq for Ordered {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other).is_eq()
+    }
+}
 impl Eq for Ordered {}
+impl PartialOrd for Ordered {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
 impl Ord for Ordered {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.0.total_cmp(&other.0)
@@ -91,7 +101,7 @@ fn bench_grid(c: &mut Criterion) {
             heuristic: |s: &u32| alpha * h[*s as usize],
         };
         group.bench_function(format!("softstar_alpha_{alpha}"), |b| {
-            b.iter(|| engine.run(&guided, &theta).expect("runs"))
+            b.iter(|| engine.run(&guided, &theta).expect("runs"));
         });
     }
     let guided = Guided {
@@ -102,7 +112,7 @@ fn bench_grid(c: &mut Criterion) {
         b.iter(|| engine.run_bidirectional(&guided, &theta).expect("runs"));
     });
     group.bench_function("exact_sparse", |b| {
-        b.iter(|| exact::sparse(&grid, &theta, &ExactOptions::default()).expect("solves"))
+        b.iter(|| exact::sparse(&grid, &theta, &ExactOptions::default()).expect("solves"));
     });
     group.finish();
 }
@@ -126,11 +136,11 @@ fn bench_full(c: &mut Criterion) {
             heuristic: |s: &u32| alpha * h[*s as usize],
         };
         group.bench_function(format!("softstar_alpha_{alpha}"), |b| {
-            b.iter(|| engine.run(&guided, &theta).expect("runs"))
+            b.iter(|| engine.run(&guided, &theta).expect("runs"));
         });
     }
     group.bench_function("exact_dense", |b| {
-        b.iter(|| exact::dense(&full, &theta, &ExactOptions::default()).expect("solves"))
+        b.iter(|| exact::dense(&full, &theta, &ExactOptions::default()).expect("solves"));
     });
     group.finish();
 }

@@ -422,14 +422,15 @@ impl<'d, D: Direction> Search<'d, D> {
                 terms.extend((lo..hi).map(|e| self.e_logw[e] + y[self.e_target[e] as usize]));
                 let new = log_sum_exp(&terms);
                 let old = y[i];
-                if new != old {
-                    let d = if old == f64::NEG_INFINITY {
-                        f64::INFINITY
-                    } else {
-                        (new - old).abs()
-                    };
-                    change = change.max(d);
-                }
+                // Both -inf means no change; one -inf means the value appeared this sweep.
+                let d = if new.to_bits() == old.to_bits() {
+                    0.0
+                } else if old == f64::NEG_INFINITY || new == f64::NEG_INFINITY {
+                    f64::INFINITY
+                } else {
+                    (new - old).abs()
+                };
+                change = change.max(d);
                 y[i] = new;
             }
             if change <= tol {
@@ -480,7 +481,7 @@ impl<'d, D: Direction> Search<'d, D> {
                     next: self.states[t],
                     log_prob: 0.0,
                 };
-                f.iter_mut().for_each(|v| *v = 0.0);
+                f.fill(0.0);
                 self.dir.features(&s, &tr, &mut f);
                 for (acc, v) in total.iter_mut().zip(&f) {
                     *acc += p * v;

@@ -5,7 +5,7 @@ use std::collections::BinaryHeap;
 use std::ops::Range;
 use std::time::Instant;
 
-use super::spectral::{Rows, spectral_radius};
+use super::spectral::{Rows, Spectral, spectral_radius};
 use super::{
     CostCache, ExactOptions, ExactSolution, Reachable, co_reachable, compact, divergent, enumerate,
     finish, unreachable, validate,
@@ -104,34 +104,7 @@ where
     let edges = forward.col.len();
     drop((forward, reverse));
 
-    let budget = (SPECTRAL_WORK / (edges + n).max(1))
-        .clamp(50, 2000)
-        .min(options.max_iterations);
-    let spectral = if backward
-        .rows
-        .logw
-        .iter()
-        .all(|w| w.abs() <= UNSCALED_LOG_WEIGHT)
-    {
-        let weight: Vec<f64> = backward.rows.logw.iter().map(|w| w.exp()).collect();
-        spectral_radius(
-            &ScaledRows {
-                rows: &backward.rows,
-                factor: &weight,
-            },
-            budget,
-            1e-9,
-        )
-    } else {
-        spectral_radius(
-            &ScaledRows {
-                rows: &backward.rows,
-                factor: &backward.factor,
-            },
-            budget,
-            1e-9,
-        )
-    };
+    let spectral = backward.spectral(edges, options.max_iterations);
     if spectral.divergent() {
         return Err(divergent(
             spectral.estimate.max(spectral.lower),
@@ -171,7 +144,7 @@ where
     finish(
         graph,
         theta,
-        options,
+        options.expected_features,
         solution,
         &goal,
         reach.transitions,
@@ -459,6 +432,40 @@ impl Scaled {
             }
         }
         self.rescale();
+    }
+
+    /// The spectral estimate of the soft adjacency, in this direction's numbering (a
+    /// permutation, so the same spectrum), with a budget of [`SPECTRAL_WORK`] multiply-adds.
+    fn spectral(&self, edges: usize, max_iterations: usize) -> Spectral {
+        let n = self.x.len();
+        let budget = (SPECTRAL_WORK / (edges + n).max(1))
+            .clamp(50, 2000)
+            .min(max_iterations);
+        if self
+            .rows
+            .logw
+            .iter()
+            .all(|w| w.abs() <= UNSCALED_LOG_WEIGHT)
+        {
+            let weight: Vec<f64> = self.rows.logw.iter().map(|w| w.exp()).collect();
+            spectral_radius(
+                &ScaledRows {
+                    rows: &self.rows,
+                    factor: &weight,
+                },
+                budget,
+                1e-9,
+            )
+        } else {
+            spectral_radius(
+                &ScaledRows {
+                    rows: &self.rows,
+                    factor: &self.factor,
+                },
+                budget,
+                1e-9,
+            )
+        }
     }
 
     /// `ln m(s)` of state `s` (original numbering).

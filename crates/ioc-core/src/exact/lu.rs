@@ -148,26 +148,15 @@ where
     let states: Vec<G::State> = kept.iter().map(|&i| reach.states[i as usize]).collect();
     let rho = spectral.estimate.min(1.0 - f64::EPSILON);
     let mut solution = ExactSolution::new(states, -h_soft[0], h_soft, d_soft, rho);
-    if options.expected_features && features.is_some() {
+    // Normally the refinement pass has summed the expected features already.
+    let missing = options.expected_features && features.is_none();
+    if options.expected_features {
         solution.expected_features = features;
-        let skip = ExactOptions {
-            expected_features: false,
-            ..options.clone()
-        };
-        return finish(
-            graph,
-            theta,
-            &skip,
-            solution,
-            &goal,
-            reach.transitions,
-            started,
-        );
     }
     finish(
         graph,
         theta,
-        options,
+        missing,
         solution,
         &goal,
         reach.transitions,

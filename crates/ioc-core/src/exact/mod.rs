@@ -18,7 +18,8 @@
 //!
 //! Two methods, same answer:
 //! - [`dense`]: a direct solve with an in-place partial-pivoting LU (faer) of the dense
-//!   `n x n` matrix, `8 n^2` bytes, `O(n^3)` time; for up to a few ten thousand states;
+//!   `n x n` matrix, refined against the graph; `8 n^2` bytes, `O(n^3)` time; for up to a few
+//!   ten thousand states;
 //! - [`sparse`]: Gauss–Seidel sweeps on compressed adjacency lists, rescaled per state so that
 //!   masses like `e^{-3000}` do not underflow; for millions of states and edges.
 //!
@@ -51,9 +52,10 @@ pub struct ExactOptions {
     /// [`Error::TooLarge`]. [`dense`] also fails with `TooLarge` when its `8 n^2`-byte matrix
     /// cannot be allocated.
     pub max_states: usize,
-    /// [`sparse`]: stop when the estimated remaining relative error of every mass is below this
-    /// (the largest relative change of a sweep, scaled by `r / (1 - r)` with `r` the estimated
-    /// contraction rate).
+    /// Target relative accuracy of every mass. [`sparse`]: stop when the largest relative
+    /// change of a sweep, scaled by `r / (1 - r)` with `r` the estimated contraction rate, is
+    /// below this. [`dense`]: refine the LU solution until the largest relative correction,
+    /// times the assumed error reduction per step, is below this.
     pub tolerance: f64,
     /// [`sparse`]: largest number of sweeps per direction before [`Error::NotConverged`]; both
     /// methods also cap their spectral-radius power iteration by it.
@@ -555,11 +557,11 @@ fn add_features<G: TransitionFeatures>(
     }
 }
 
-/// Adds expected features (if requested), timing and work counts to a solution.
+/// Adds expected features (if `with_features`), timing and work counts to a solution.
 fn finish<G>(
     graph: &G,
     theta: &[f64],
-    options: &ExactOptions,
+    with_features: bool,
     mut solution: ExactSolution<G::State>,
     goal: &[bool],
     transitions: u64,
@@ -568,7 +570,7 @@ fn finish<G>(
 where
     G: Successors + TransitionFeatures + Sync,
 {
-    if options.expected_features {
+    if with_features {
         solution.expected_features = Some(expected_features(graph, theta, &solution, goal)?);
     }
     solution.transitions = transitions;
