@@ -14,6 +14,14 @@ use crate::search::{Search, Status};
 /// How often (in pops) the wall clock is consulted for the time limit.
 const CLOCK_EVERY: u64 = 1024;
 
+/// Gauss–Seidel sweeps per bound refresh (values are sound after any number of sweeps, and
+/// warm-started, so a few per refresh suffice).
+const REFRESH_SWEEPS: usize = 4;
+
+/// Rounding slack (nats) allowed between the lower and upper bound before they count as
+/// crossed.
+const BOUNDS_SLACK: f64 = 1e-9;
+
 /// Why a search loop stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Stop {
@@ -78,7 +86,16 @@ fn drive<D: Direction>(
 ) -> Result<(Status, Stop)> {
     loop {
         if search.check_due() {
+            if search.refresh_due() {
+                search.refresh_bounds(REFRESH_SWEEPS);
+            }
             let status = search.check();
+            if status.lower > status.upper + BOUNDS_SLACK {
+                return Err(Error::BoundsCrossed {
+                    lower: status.lower,
+                    upper: status.upper,
+                });
+            }
             if status.exhausted || search.target_unreachable() {
                 if status.lower == f64::NEG_INFINITY {
                     return Err(Error::GoalUnreachable {
@@ -127,12 +144,15 @@ fn drive<D: Direction>(
 
 /// Turns a finished search into an [`Inference`]: backward pass, expected features, values.
 fn finish<D: Direction>(
-    search: Search<'_, D>,
+    mut search: Search<'_, D>,
     cfg: &SoftStar,
     status: Status,
     converged: bool,
     forward: bool,
 ) -> Result<Inference<D::State>> {
+    if cfg.expected_features {
+        search.settle_explored(cfg.backward_tolerance, cfg.backward_max_sweeps)?;
+    }
     let x = search.reached();
     let y = if cfg.expected_features {
         Some(search.backward_values(cfg.backward_tolerance, cfg.backward_max_sweeps)?)

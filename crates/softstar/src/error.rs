@@ -28,6 +28,17 @@ pub enum Error {
         /// The start state, formatted.
         start: String,
     },
+    /// The certified lower bound on `ln Z` rose above the upper bound: only possible when the
+    /// heuristic is not admissible, or when `Z` diverges so no heuristic is.
+    #[error(
+        "the lower bound on ln Z ({lower:.6}) exceeds the upper bound ({upper:.6}): the heuristic is not admissible, or the path distribution diverges"
+    )]
+    BoundsCrossed {
+        /// Lower bound on `ln Z`.
+        lower: f64,
+        /// Upper bound on `ln Z`.
+        upper: f64,
+    },
     /// Beam search discarded every path to a goal (it gives no guarantee of finding one).
     #[error("beam search with width {beam_width} discarded every path to a goal; widen the beam")]
     BeamLostGoal {

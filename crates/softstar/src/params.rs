@@ -9,8 +9,10 @@ use crate::error::{Error, Result};
 pub struct SoftStarParams {
     /// Tolerance `eps` in nats: stop once `ln Z` is known to within `eps` (Theorem 3).
     pub epsilon: f64,
-    /// Tighten the heuristic by a soft Bellman backup at each pop (stays admissible; see
-    /// `docs/softstar.md`). Off reproduces the thesis's fixed-heuristic search exactly.
+    /// Periodically tighten both ends of the bound from the explored subgraph: soft Bellman
+    /// backups of the heuristic (which stay admissible) and a lower bound on each queued
+    /// state's goal mass (see `docs/softstar.md`). Off reproduces the thesis's fixed-heuristic
+    /// search, whose estimate grows only as mass reaches the goal.
     pub refine_heuristic: bool,
     /// Use the graph's admissible heuristic; `false` gives the unguided search (`h_hat = 0`,
     /// "Dijkstra-like"), whose bound is valid when every state's goal mass is at most 1.
@@ -43,7 +45,7 @@ impl SoftStarParams {
         Self {
             epsilon,
             guided: true,
-            refine_heuristic: false,
+            refine_heuristic: true,
             beam_width: None,
             max_pops: None,
             time_limit: None,

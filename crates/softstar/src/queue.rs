@@ -109,6 +109,16 @@ impl IndexedMaxHeap {
         }
     }
 
+    /// Recomputes every queued id's priority with `priority(id)` and restores heap order. O(n).
+    pub fn reprioritize(&mut self, priority: impl Fn(u32) -> f64) {
+        for slot in &mut self.slots {
+            slot.0 = priority(slot.1);
+        }
+        for slot in (0..self.slots.len() / 2).rev() {
+            self.sift_down(slot);
+        }
+    }
+
     #[inline]
     fn sift_up(&mut self, mut slot: usize) {
         let item = self.slots[slot];

@@ -87,6 +87,13 @@ pub(crate) struct Search<'d, D: Direction> {
     index: FxMap<D::State, u32>,
     states: Vec<D::State>,
     h_hat: Vec<f64>,
+    /// `ln` of a lower bound on the target mass of paths from each state (incl. the empty path
+    /// at a target), from the explored subgraph; `-inf` where unknown.
+    h_low: Vec<f64>,
+    /// `ln` of the mass lower bound of the queue, `sum r(s) low(s)`, at the last check.
+    log_low: f64,
+    /// Pops at the last bound refresh.
+    pops_at_refresh: u64,
     /// Whether each state is a target (cached: the check may be costly for domains).
     target: Vec<bool>,
     settled: Vec<f64>,
@@ -124,6 +131,9 @@ impl<'d, D: Direction> Search<'d, D> {
             states: Vec::new(),
             h_hat: Vec::new(),
             target: Vec::new(),
+            h_low: Vec::new(),
+            log_low: f64::NEG_INFINITY,
+            pops_at_refresh: 0,
             settled: Vec::new(),
             resid: Vec::new(),
             edge_start: Vec::new(),
@@ -173,7 +183,13 @@ impl<'d, D: Direction> Search<'d, D> {
         self.index.insert(s, id);
         self.states.push(s);
         self.h_hat.push(h);
-        self.target.push(self.dir.is_target(&s));
+        let target = self.dir.is_target(&s);
+        self.target.push(target);
+        self.h_low.push(if target && self.dir.target_is_terminal() {
+            0.0
+        } else {
+            f64::NEG_INFINITY
+        });
         self.settled.push(f64::NEG_INFINITY);
         self.resid.push(f64::NEG_INFINITY);
         self.edge_start.push(UNEXPANDED);
@@ -250,9 +266,6 @@ impl<'d, D: Direction> Search<'d, D> {
         if self.edge_start[i] == UNEXPANDED {
             self.expand(id)?;
         }
-        if self.cfg.refine_heuristic {
-            self.refine_heuristic(i);
-        }
         let lo = self.edge_start[i] as usize;
         let hi = lo + self.edge_len[i] as usize;
         let terminal = self.dir.target_is_terminal();
@@ -285,30 +298,61 @@ impl<'d, D: Direction> Search<'d, D> {
         Ok(true)
     }
 
-    /// One soft Bellman backup of the heuristic at the expanded state `i`:
-    /// `e^{-h(i)} <= sum_t A(i,t) e^{-h(t)}` holds whenever every `h(t)` is admissible, so the
-    /// larger of the two values stays admissible and tightens the bound on returned mass.
-    fn refine_heuristic(&mut self, i: usize) {
-        let lo = self.edge_start[i] as usize;
-        let hi = lo + self.edge_len[i] as usize;
+    /// Whether a bound refresh is due: pops since the last one exceed four times the number of
+    /// expanded states, i.e. mass keeps returning to explored states (a refresh costs about as
+    /// much as those pops did).
+    pub fn refresh_due(&self) -> bool {
+        self.cfg.refine_heuristic && self.pops >= self.pops_at_refresh + 4 * self.expanded.max(1)
+    }
+
+    /// Tightens both sides of the bound with `sweeps` Gauss–Seidel sweeps over the explored
+    /// subgraph in reverse expansion order, warm-started from the previous values:
+    /// - upper: `U(s) = [s target] + sum_t A(s,t) U(t)` with `U = e^{-h_hat}` on unexpanded states.
+    ///   Started from admissible values, every update keeps `U >= H` (the map is monotone and
+    ///   `H` is its fixed point), so `h_hat := max(h_hat, -ln U)` stays admissible at any time;
+    /// - lower: the same recursion with `0` on unexpanded states, started from below, so every
+    ///   value is the mass of a subset of target paths: `low(s) <= H(s)` at any time.
+    pub fn refresh_bounds(&mut self, sweeps: usize) {
+        self.pops_at_refresh = self.pops;
         let terminal = self.dir.target_is_terminal();
-        let mut acc = ioc_core::numerics::LogSumExp::new();
-        for e in lo..hi {
-            let t = self.e_target[e] as usize;
-            let log_h = if !self.target[t] {
-                -self.h_hat[t]
-            } else if terminal {
-                0.0
-            } else {
-                // Arriving counts once, then the paths that continue from the target.
-                log_add_exp(0.0, -self.h_hat[t])
-            };
-            acc.add(self.e_logw[e] + log_h);
+        for _ in 0..sweeps {
+            for k in (0..self.order.len()).rev() {
+                let i = self.order[k] as usize;
+                let lo = self.edge_start[i] as usize;
+                let hi = lo + self.edge_len[i] as usize;
+                let base = if self.target[i] {
+                    0.0
+                } else {
+                    f64::NEG_INFINITY
+                };
+                let mut up = ioc_core::numerics::LogSumExp::new();
+                let mut low = ioc_core::numerics::LogSumExp::new();
+                up.add(base);
+                low.add(base);
+                for e in lo..hi {
+                    let t = self.e_target[e] as usize;
+                    let w = self.e_logw[e];
+                    let up_t = if self.target[t] && terminal {
+                        0.0
+                    } else {
+                        -self.h_hat[t]
+                    };
+                    up.add(w + up_t);
+                    low.add(w + self.h_low[t]);
+                }
+                let backed_up = -up.value();
+                if backed_up > self.h_hat[i] {
+                    self.h_hat[i] = backed_up;
+                }
+                let low = low.value();
+                if low > self.h_low[i] {
+                    self.h_low[i] = low;
+                }
+            }
         }
-        let backed_up = -acc.value();
-        if backed_up > self.h_hat[i] {
-            self.h_hat[i] = backed_up;
-        }
+        let (resid, h_hat) = (&self.resid, &self.h_hat);
+        self.heap
+            .reprioritize(|id| resid[id as usize] - h_hat[id as usize]);
     }
 
     /// Whether enough work has happened since the last exact bound computation that another
@@ -336,6 +380,17 @@ impl<'d, D: Direction> Search<'d, D> {
         } else {
             max
         };
+        let terminal = self.dir.target_is_terminal();
+        let mut low = ioc_core::numerics::LogSumExp::new();
+        for (_, id) in self.heap.iter() {
+            let i = id as usize;
+            // At a non-terminal target the empty path was counted on arrival: use only the
+            // mass of paths that leave and come back (dropped here: a lower bound may omit it).
+            if !(self.target[i] && !terminal) {
+                low.add(self.resid[i] + self.h_low[i]);
+            }
+        }
+        self.log_low = low.value();
         let status = self.status();
         if self.pops >= self.last_trace_pops + self.trace_every || status.exhausted {
             self.record_trace(&status);
@@ -365,8 +420,9 @@ impl<'d, D: Direction> Search<'d, D> {
 
     /// Status as of the last [`check`](Self::check).
     pub fn status(&self) -> Status {
+        let lower = log_add_exp(self.arrived, self.log_low);
         Status {
-            lower: self.arrived,
+            lower,
             upper: log_add_exp(self.arrived, self.log_r),
             exhausted: self.heap.is_empty(),
         }
@@ -445,6 +501,50 @@ impl<'d, D: Direction> Search<'d, D> {
         }
         debug_assert!(n == 0 || max_sweeps == 0);
         Ok(y)
+    }
+
+    /// Finishes propagating pending mass inside the explored subgraph (push sweeps in expansion
+    /// order, no queue) until every expanded state's residual is below `tol` of the mass that
+    /// reached it, so reached masses are the soft distances over the explored subgraph that the
+    /// marginals (eq. 4.4) need. Mass pushed to unexpanded states waits there, as before.
+    pub fn settle_explored(&mut self, tol: f64, max_sweeps: usize) -> Result<()> {
+        let log_tol = tol.ln();
+        let terminal = self.dir.target_is_terminal();
+        for sweep in 0..max_sweeps {
+            let mut worst = f64::NEG_INFINITY;
+            for k in 0..self.order.len() {
+                let i = self.order[k] as usize;
+                let amount = std::mem::replace(&mut self.resid[i], f64::NEG_INFINITY);
+                if amount == f64::NEG_INFINITY {
+                    continue;
+                }
+                self.settled[i] = log_add_exp(self.settled[i], amount);
+                worst = worst.max(amount - self.settled[i]);
+                let lo = self.edge_start[i] as usize;
+                for e in lo..lo + self.edge_len[i] as usize {
+                    let t = self.e_target[e] as usize;
+                    let push = amount + self.e_logw[e];
+                    if self.target[t] {
+                        self.arrived = log_add_exp(self.arrived, push);
+                        if terminal {
+                            self.settled[t] = log_add_exp(self.settled[t], push);
+                            continue;
+                        }
+                    }
+                    self.resid[t] = log_add_exp(self.resid[t], push);
+                }
+            }
+            if worst <= log_tol {
+                return Ok(());
+            }
+            if sweep + 1 == max_sweeps {
+                return Err(Error::BackwardPassNotConverged {
+                    sweeps: max_sweeps,
+                    last_change: worst.exp(),
+                });
+            }
+        }
+        Ok(())
     }
 
     /// `ln` of the mass that reached each state (settled plus pending residual).

@@ -190,9 +190,16 @@ fn divergent_graph_is_an_error_not_nan() {
         .build(0, &[1])
         .unwrap();
     let engine = SoftStarParams::new(1e-6).unguided().validate().unwrap();
-    match engine.run(&graph, &[1.0]) {
-        Err(Error::Divergent { .. }) => {}
-        other => panic!("expected Divergent, got {other:?}"),
+    for engine in [engine.clone(), {
+        let mut fixed = SoftStarParams::new(1e-6).unguided();
+        fixed.refine_heuristic = false;
+        fixed.validate().unwrap()
+    }] {
+        match engine.run(&graph, &[1.0]) {
+            // With bound refresh the lower bound overtakes the (necessarily inadmissible) upper one.
+            Err(Error::Divergent { .. } | Error::BoundsCrossed { .. }) => {}
+            other => panic!("expected Divergent or BoundsCrossed, got {other:?}"),
+        }
     }
 }
 
