@@ -386,7 +386,7 @@ impl<'d, D: Direction> Search<'d, D> {
             let i = id as usize;
             // At a non-terminal target the empty path was counted on arrival: use only the
             // mass of paths that leave and come back (dropped here: a lower bound may omit it).
-            if !(self.target[i] && !terminal) {
+            if !self.target[i] || terminal {
                 low.add(self.resid[i] + self.h_low[i]);
             }
         }
