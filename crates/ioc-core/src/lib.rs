@@ -5,6 +5,7 @@ pub mod error;
 pub mod exact;
 pub mod explicit;
 pub mod graph;
+pub mod hash;
 pub mod inference;
 pub mod learner;
 pub mod numerics;

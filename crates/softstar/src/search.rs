@@ -10,7 +10,6 @@
 //! `ln Z` lies in `[ln arrived, ln(arrived + R)]`.
 
 use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
 
 use ioc_core::numerics::{log_add_exp, log_sum_exp};
@@ -21,39 +20,7 @@ use crate::error::{Error, Result};
 use crate::params::SoftStar;
 use crate::queue::IndexedMaxHeap;
 
-/// Fx-style multiplicative hasher: state keys are small integers or bit-packed words, so a
-/// cryptographic hasher would dominate the cost of an expansion.
-#[derive(Default, Clone, Copy)]
-pub(crate) struct FxHasher(u64);
-
-impl Hasher for FxHasher {
-    #[inline]
-    fn write(&mut self, bytes: &[u8]) {
-        for chunk in bytes.chunks(8) {
-            let mut word = [0u8; 8];
-            word[..chunk.len()].copy_from_slice(chunk);
-            self.write_u64(u64::from_le_bytes(word));
-        }
-    }
-    #[inline]
-    fn write_u32(&mut self, i: u32) {
-        self.write_u64(u64::from(i));
-    }
-    #[inline]
-    fn write_u64(&mut self, i: u64) {
-        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-    #[inline]
-    fn write_usize(&mut self, i: usize) {
-        self.write_u64(i as u64);
-    }
-    #[inline]
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-type FxMap<K, V> = HashMap<K, V, BuildHasherDefault<FxHasher>>;
+type FxMap<K, V> = HashMap<K, V, ioc_core::hash::FxBuild>;
 
 const UNEXPANDED: u64 = u64::MAX;
 
