@@ -97,6 +97,10 @@ fn learner_with_softstar_recovers_known_theta() {
             .fit(&examples, &engine(1e-9), &[2.0, 2.0, 2.0])
             .expect("fits");
         let cos = cosine(&model.theta, &theta_star);
+        println!(
+            "stochastic={stochastic}: fitted {:?}, cosine to theta* {cos:.5}",
+            model.theta
+        );
         assert!(
             cos > 0.99,
             "stochastic={stochastic}: theta {:?} vs {theta_star:?}, cosine {cos}",
