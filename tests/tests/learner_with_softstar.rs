@@ -2,43 +2,22 @@
 //! from demonstrations sampled from the model, and its gradient matches finite differences of
 //! the log-loss.
 
+use ioc_core::Demonstration;
 use ioc_core::exact::ExactEngine;
 use ioc_core::explicit::{ExplicitGraph, RandomGraphParams, random_graph};
 use ioc_core::learner::{Example, LearnerParams, gradient, mean_log_loss};
-use ioc_core::{Demonstration, StateSpace, Successors, TransitionFeatures};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use softstar::{SoftStar, SoftStarParams};
 
-/// Samples a path by the exact soft policy
-/// `pi(a, t | s) = e^{-cost(s, a)} p(t | s, a) e^{-h_soft(t)} / e^{-h_soft(s)}`.
+/// Samples a path from the model (the exact soft policy, eq. 4.1).
 fn sample(graph: &ExplicitGraph, theta: &[f64], rng: &mut ChaCha8Rng) -> Demonstration<u32> {
     let solution = ExactEngine::dense()
         .solve(graph, theta)
         .expect("convergent");
-    let mut s = graph.start();
-    let (mut states, mut actions, mut buf) = (vec![s], Vec::new(), Vec::new());
-    while !graph.is_goal(&s) {
-        buf.clear();
-        graph.successors(&s, &mut buf);
-        let weights: Vec<f64> = buf
-            .iter()
-            .map(|tr| {
-                (-graph.cost(&s, tr.action, theta) + tr.log_prob - solution.h_soft_of(&tr.next))
-                    .exp()
-            })
-            .collect();
-        let mut u = rng.random::<f64>() * weights.iter().sum::<f64>();
-        let pick = weights.iter().position(|w| {
-            u -= w;
-            u < 0.0
-        });
-        let tr = buf[pick.unwrap_or(buf.len() - 1)];
-        actions.push(tr.action);
-        s = tr.next;
-        states.push(s);
-    }
-    Demonstration { states, actions }
+    solution
+        .sample_path(graph, theta, rng, 10_000)
+        .expect("reaches the goal")
 }
 
 /// SoftStar without a heuristic (`h_hat = 0`): admissible here because every soft-adjacency row

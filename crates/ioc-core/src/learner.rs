@@ -1916,43 +1916,14 @@ mod tests {
         assert_same_inference(&random_graph(3, params), &params.convergent_theta());
     }
 
-    /// Samples a path of an explicit graph by the soft policy
-    /// `pi(a, s' | s) = e^{-cost(s, a)} p(s' | s, a) e^{-h_soft(s')} / e^{-h_soft(s)}`, with the
-    /// exact `h_soft`.
+    /// Samples a path of an explicit graph from the model (exact soft policy, eq. 4.1).
     fn sample_explicit(
         graph: &ExplicitGraph,
         theta: &[f64],
         rng: &mut ChaCha8Rng,
     ) -> Demonstration<u32> {
         let solution = ExactEngine::dense().solve(graph, theta).unwrap();
-        let mut s = graph.start();
-        let mut states = vec![s];
-        let mut actions = Vec::new();
-        let mut buf = Vec::new();
-        while !graph.is_goal(&s) {
-            buf.clear();
-            graph.successors(&s, &mut buf);
-            let weights: Vec<f64> = buf
-                .iter()
-                .map(|tr| {
-                    (-graph.cost(&s, tr.action, theta) + tr.log_prob - solution.h_soft_of(&tr.next))
-                        .exp()
-                })
-                .collect();
-            let mut u = rng.random::<f64>() * weights.iter().sum::<f64>();
-            let mut pick = weights.len() - 1;
-            for (i, w) in weights.iter().enumerate() {
-                if u < *w {
-                    pick = i;
-                    break;
-                }
-                u -= w;
-            }
-            actions.push(buf[pick].action);
-            s = buf[pick].next;
-            states.push(s);
-        }
-        Demonstration { states, actions }
+        solution.sample_path(graph, theta, rng, 100_000).unwrap()
     }
 
     #[test]

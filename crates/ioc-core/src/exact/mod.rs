@@ -27,6 +27,7 @@
 
 mod iterative;
 mod lu;
+mod sample;
 mod spectral;
 #[cfg(test)]
 mod tests;
