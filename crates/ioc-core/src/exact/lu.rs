@@ -12,8 +12,8 @@ use rayon::prelude::*;
 
 use super::spectral::{Rows, Spectral, spectral_radius};
 use super::{
-    CostCache, ExactOptions, ExactSolution, FxBuild, Reachable, co_reachable, compact, divergent,
-    enumerate, finish, unreachable, validate,
+    CostCache, ExactOptions, ExactSolution, FxBuild, Reachable, add_features, co_reachable,
+    compact, divergent, enumerate, finish, unreachable, validate,
 };
 use crate::error::{Error, Result};
 use crate::graph::{ActionId, Successors, Transition, TransitionFeatures};
@@ -604,25 +604,6 @@ impl<G: Successors + TransitionFeatures + Sync> System<'_, G> {
             add_features(self.graph, &s, action, weight, f, acc);
         }
         Ok(sum)
-    }
-}
-
-/// `acc += weight * f(s, a)`.
-fn add_features<G: TransitionFeatures>(
-    graph: &G,
-    s: &G::State,
-    a: ActionId,
-    weight: f64,
-    f: &mut [f64],
-    acc: &mut [f64],
-) {
-    if weight == 0.0 {
-        return;
-    }
-    f.fill(0.0);
-    graph.features(s, a, f);
-    for (t, x) in acc.iter_mut().zip(f.iter()) {
-        *t += weight * x;
     }
 }
 

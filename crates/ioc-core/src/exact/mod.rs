@@ -476,8 +476,9 @@ where
     Ok(total)
 }
 
+/// `acc += weight * f(s, a)`.
 #[inline]
-fn add_features<G: TransitionFeatures>(
+pub(crate) fn add_features<G: TransitionFeatures>(
     graph: &G,
     s: &G::State,
     a: ActionId,
