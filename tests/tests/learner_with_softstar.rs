@@ -54,18 +54,23 @@ fn examples(
     (graphs, demos)
 }
 
+/// Demonstration `i` was sampled on graph `i % graphs.len()`.
+fn pair(graphs: &[ExplicitGraph], demos: Vec<Demonstration<u32>>) -> Vec<Example<&ExplicitGraph>> {
+    demos
+        .into_iter()
+        .enumerate()
+        .map(|(i, demo)| {
+            Example::new(&graphs[i % graphs.len()], demo).expect("valid demonstration")
+        })
+        .collect()
+}
+
 #[test]
 fn learner_with_softstar_recovers_known_theta() {
     let theta_star = [1.6, 0.4, 1.2];
     for stochastic in [false, true] {
         let (graphs, demos) = examples(&theta_star, 2000, stochastic);
-        let examples: Vec<Example<&ExplicitGraph>> = demos
-            .into_iter()
-            .enumerate()
-            .map(|(i, demo)| {
-                Example::new(&graphs[i % graphs.len()], demo).expect("valid demonstration")
-            })
-            .collect();
+        let examples = pair(&graphs, demos);
         let learner = LearnerParams::new()
             .epochs(20)
             .batch_size(40)
@@ -92,13 +97,7 @@ fn learner_with_softstar_recovers_known_theta() {
 fn softstar_gradient_matches_finite_differences() {
     let theta_star = [1.6, 0.4, 1.2];
     let (graphs, demos) = examples(&theta_star, 40, true);
-    let examples: Vec<Example<&ExplicitGraph>> = demos
-        .into_iter()
-        .enumerate()
-        .map(|(i, demo)| {
-            Example::new(&graphs[i % graphs.len()], demo).expect("valid demonstration")
-        })
-        .collect();
+    let examples = pair(&graphs, demos);
     let engine = engine(1e-12);
     let theta = [1.8, 0.7, 0.9];
     let (_, grad) = gradient(&examples, &engine, &theta).expect("gradient");
