@@ -8,6 +8,8 @@ pub(crate) trait Direction: Sync {
     type State: Copy + Eq + std::hash::Hash + std::fmt::Debug + Send + Sync;
     /// Where mass starts (forward: start; reverse: goal).
     fn source(&self) -> Self::State;
+    /// The graph's start state (named in errors, whichever direction runs).
+    fn start(&self) -> Self::State;
     /// Whether reaching `s` completes a path (forward: a goal; reverse: the start).
     fn is_target(&self, s: &Self::State) -> bool;
     /// Whether a target is terminal (forward: goals are; reverse: paths may revisit the start).
@@ -34,6 +36,9 @@ pub(crate) struct Forward<'a, G> {
 impl<G: Model> Direction for Forward<'_, G> {
     type State = G::State;
     fn source(&self) -> G::State {
+        self.graph.start()
+    }
+    fn start(&self) -> G::State {
         self.graph.start()
     }
     fn is_target(&self, s: &G::State) -> bool {
@@ -74,6 +79,9 @@ impl<G: Model + Predecessors + CostFromStartBound> Direction for Reverse<'_, G> 
     type State = G::State;
     fn source(&self) -> G::State {
         self.graph.goal()
+    }
+    fn start(&self) -> G::State {
+        self.graph.start()
     }
     fn is_target(&self, s: &G::State) -> bool {
         *s == self.graph.start()

@@ -98,9 +98,7 @@ fn drive<D: Direction>(
             }
             if status.exhausted || search.target_unreachable() {
                 if status.lower == f64::NEG_INFINITY {
-                    return Err(Error::GoalUnreachable {
-                        start: String::from("(the search source)"),
-                    });
+                    return Err(search.unreachable_error());
                 }
                 return Ok((status, Stop::Converged));
             }
@@ -192,15 +190,6 @@ fn check_theta(theta: &[f64]) -> Result<()> {
     Ok(())
 }
 
-fn unreachable_start<S: std::fmt::Debug>(err: Error, start: &S) -> Error {
-    match err {
-        Error::GoalUnreachable { .. } => Error::GoalUnreachable {
-            start: format!("{start:?}"),
-        },
-        other => other,
-    }
-}
-
 impl SoftStar {
     /// Forward SoftStar (thesis Algorithm 4): best-first mass propagation from the start under
     /// the admissible heuristic `graph.cost_to_go_bound`, stopping once Theorem 3's bound
@@ -219,8 +208,7 @@ impl SoftStar {
             guided: self.guided,
         };
         let mut search = Search::new(&dir, self)?;
-        let (status, stop) =
-            drive(&mut search, self, None).map_err(|e| unreachable_start(e, &graph.start()))?;
+        let (status, stop) = drive(&mut search, self, None)?;
         finish(search, self, status, stop == Stop::Converged, true)
     }
 
@@ -287,14 +275,12 @@ impl SoftStar {
         let r_out = r_out.map_err(|_| Error::NonFinite {
             what: "reverse search thread panicked".into(),
         })?;
-        let (f_search, f_status, f_stop) =
-            f_out.map_err(|e| unreachable_start(e, &graph.start()))?;
-        let (r_search, r_status, r_stop) =
-            r_out.map_err(|e| unreachable_start(e, &graph.start()))?;
+        let (f_search, f_status, f_stop) = f_out?;
+        let (r_search, r_status, r_stop) = r_out?;
         let lower = f_status.lower.max(r_status.lower);
         let upper = f_status.upper.min(r_status.upper);
         let bound = combined_bound(lower, upper);
-        let any_budget = f_stop == Stop::Budget && r_stop == Stop::Budget;
+        let both_out_of_budget = f_stop == Stop::Budget && r_stop == Stop::Budget;
         let trace = shared.trace.into_inner().unwrap_or_default();
         let expanded = f_search.expanded + r_search.expanded;
         let expansions = f_search.pops + r_search.pops;
@@ -304,7 +290,7 @@ impl SoftStar {
         } else {
             r_status.own_bound()
         };
-        let converged = !any_budget
+        let converged = !both_out_of_budget
             && if self.expected_features {
                 winner_bound <= self.epsilon
             } else {

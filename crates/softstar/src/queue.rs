@@ -36,18 +36,6 @@ impl IndexedMaxHeap {
         self.slots.is_empty()
     }
 
-    /// Whether `id` is queued.
-    #[must_use]
-    pub fn contains(&self, id: u32) -> bool {
-        self.pos.get(id as usize).is_some_and(|&p| p != ABSENT)
-    }
-
-    /// Highest priority entry, if any.
-    #[must_use]
-    pub fn peek(&self) -> Option<(f64, u32)> {
-        self.slots.first().copied()
-    }
-
     /// Iterates over queued `(priority, id)` in heap order.
     pub fn iter(&self) -> impl Iterator<Item = (f64, u32)> + '_ {
         self.slots.iter().copied()

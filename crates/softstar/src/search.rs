@@ -407,6 +407,13 @@ impl<'d, D: Direction> Search<'d, D> {
         self.pruned && self.arrived == f64::NEG_INFINITY && self.log_r < -self.h_hat[0] - limit
     }
 
+    /// The error for a search that found no path between start and goal.
+    pub fn unreachable_error(&self) -> Error {
+        Error::GoalUnreachable {
+            start: format!("{:?}", self.dir.start()),
+        }
+    }
+
     pub fn elapsed(&self) -> f64 {
         self.started.elapsed().as_secs_f64()
     }
