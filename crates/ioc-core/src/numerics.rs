@@ -104,6 +104,10 @@ impl LogSumExp {
             self.max = f64::NAN;
             return;
         }
+        if self.max == f64::INFINITY {
+            // Already +inf: no further term can change the value (and inf - inf would be NaN).
+            return;
+        }
         if x <= self.max {
             self.scaled += (x - self.max).exp();
         } else {
@@ -161,6 +165,11 @@ mod tests {
         assert!(close(softmin(&[f64::INFINITY, 3.0]), 3.0, 1e-15));
         assert!(log_sub_exp(1.0, 1.0).is_infinite());
         assert!(log_sub_exp(0.0, 1.0).is_nan());
+        let mut acc = LogSumExp::new();
+        acc.add(f64::INFINITY);
+        acc.add(f64::INFINITY);
+        acc.add(1.0);
+        assert!(acc.value().is_infinite() && acc.value() > 0.0);
     }
 
     #[test]

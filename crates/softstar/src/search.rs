@@ -331,25 +331,12 @@ impl<'d, D: Direction> Search<'d, D> {
     /// Recomputes `R` exactly from the queue and records a trace point.
     pub fn check(&mut self) -> Status {
         self.work_since_check = 0;
-        // Two passes over the queue (max, then shifted sum) instead of collecting priorities.
-        let max = self
-            .heap
-            .iter()
-            .map(|(p, _)| p)
-            .fold(f64::NEG_INFINITY, f64::max);
-        self.log_r = if max.is_finite() {
-            max + self
-                .heap
-                .iter()
-                .map(|(p, _)| (p - max).exp())
-                .sum::<f64>()
-                .ln()
-        } else {
-            max
-        };
+        // One pass over the queue: R (upper end) and the lower-bound mass still queued.
         let terminal = self.dir.target_is_terminal();
+        let mut upper = ioc_core::numerics::LogSumExp::new();
         let mut low = ioc_core::numerics::LogSumExp::new();
-        for (_, id) in self.heap.iter() {
+        for (priority, id) in self.heap.iter() {
+            upper.add(priority);
             let i = id as usize;
             // At a non-terminal target the empty path was counted on arrival: use only the
             // mass of paths that leave and come back (dropped here: a lower bound may omit it).
@@ -357,6 +344,7 @@ impl<'d, D: Direction> Search<'d, D> {
                 low.add(self.resid[i] + self.h_low[i]);
             }
         }
+        self.log_r = upper.value();
         self.log_low = low.value();
         let status = self.status();
         if self.pops >= self.last_trace_pops + self.trace_every || status.exhausted {
