@@ -18,6 +18,20 @@ const CLOCK_EVERY: u64 = 1024;
 /// warm-started, so a few per refresh suffice).
 const REFRESH_SWEEPS: usize = 4;
 
+/// Push sweeps per round of explore-and-sweep mode.
+const PUSH_SWEEPS: usize = 2;
+
+/// A bound refresh (fixed-heuristic mode with refresh) or a round (sweep mode) is due once the
+/// work since the last one reaches this multiple of the explored transitions.
+/// (Rounds are more frequent: between two of them the explored set grows by about a quarter,
+/// so it overshoots what the bound needs by at most that much.)
+const REFRESH_RATIO: f64 = 4.0;
+const ROUND_RATIO: f64 = 0.25;
+
+/// Rounds in a row with an empty queue and no narrowing of the bound after which a sweep-mode
+/// search stops: the explored graph is complete and rounding noise is all that is left.
+const STALLED_ROUNDS: u32 = 3;
+
 /// Rounding slack (nats) allowed between the lower and upper bound before they count as
 /// crossed.
 const BOUNDS_SLACK: f64 = 1e-9;
@@ -84,9 +98,14 @@ fn drive<D: Direction>(
     cfg: &SoftStar,
     shared: Option<(&Shared, usize)>,
 ) -> Result<(Status, Stop)> {
+    let mut next_clock = CLOCK_EVERY;
+    let mut stalled = 0;
+    let mut previous_bound = f64::INFINITY;
     loop {
-        if search.check_due() {
-            if search.refresh_due() {
+        if search.check_due(ROUND_RATIO) {
+            if search.sweep_mode() {
+                search.round(PUSH_SWEEPS, REFRESH_SWEEPS)?;
+            } else if search.refresh_due(REFRESH_RATIO) {
                 search.refresh_bounds(REFRESH_SWEEPS);
             }
             let status = search.check();
@@ -112,6 +131,17 @@ fn drive<D: Direction>(
             if status.own_bound() <= cfg.epsilon {
                 return Ok((status, Stop::Converged));
             }
+            if search.queue_empty() {
+                stalled = if status.own_bound() < previous_bound {
+                    0
+                } else {
+                    stalled + 1
+                };
+                previous_bound = status.own_bound();
+                if stalled >= STALLED_ROUNDS {
+                    return Ok((status, Stop::Budget));
+                }
+            }
             if let Some((shared, side)) = shared {
                 let (lower, upper) = shared.publish(side, &status, search.relaxations);
                 if shared.done.load(Ordering::Relaxed) {
@@ -124,7 +154,11 @@ fn drive<D: Direction>(
         }
         search.step()?;
         let over_pops = cfg.max_pops.is_some_and(|m| search.pops >= m);
-        let over_time = search.pops % CLOCK_EVERY == 0
+        let clock_due = search.pops >= next_clock;
+        if clock_due {
+            next_clock = search.pops + CLOCK_EVERY;
+        }
+        let over_time = clock_due
             && cfg
                 .time_limit
                 .is_some_and(|t| search.elapsed() >= t.as_secs_f64());

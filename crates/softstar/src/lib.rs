@@ -8,4 +8,4 @@ pub mod queue;
 mod search;
 
 pub use error::{Error, Result};
-pub use params::{SoftStar, SoftStarParams};
+pub use params::{DEFAULT_BATCH_WIDTH, SoftStar, SoftStarParams};

@@ -4,6 +4,10 @@ use std::time::Duration;
 
 use crate::error::{Error, Result};
 
+/// Default [`SoftStarParams::batch_width`]: `ln 1000`, so a step propagates every state holding
+/// at least a thousandth of the best state's priority.
+pub const DEFAULT_BATCH_WIDTH: f64 = 6.907_755_278_982_137;
+
 /// User-facing SoftStar parameters. Validate with [`SoftStarParams::validate`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct SoftStarParams {
@@ -28,6 +32,11 @@ pub struct SoftStarParams {
     pub expected_features: bool,
     /// Return soft values of every discovered state.
     pub state_values: bool,
+    /// Batch width in nats: each step pops every queued state whose priority is within this
+    /// much of the best one and propagates them together (linear-space accumulation, one heap
+    /// update per touched state). `0` pops one state at a time as in Algorithm 4; `inf` makes
+    /// every step a sweep over all queued states. Any width gives the same guarantees.
+    pub batch_width: f64,
     /// Minimum pops between anytime-trace points.
     pub trace_every: u64,
     /// A residual mass above `e^{divergence_log_mass}` is reported as divergence.
@@ -51,6 +60,7 @@ impl SoftStarParams {
             time_limit: None,
             expected_features: true,
             state_values: false,
+            batch_width: DEFAULT_BATCH_WIDTH,
             trace_every: 1,
             divergence_log_mass: 500.0,
             backward_tolerance: 1e-13,
@@ -104,6 +114,12 @@ impl SoftStarParams {
                 reason: format!("must be finite and > 0, got {}", self.backward_tolerance),
             });
         }
+        if self.batch_width.is_nan() || self.batch_width < 0.0 {
+            return Err(Error::InvalidParameter {
+                name: "batch_width",
+                reason: format!("must be >= 0 (nats; inf allowed), got {}", self.batch_width),
+            });
+        }
         if self.backward_max_sweeps == 0 {
             return Err(Error::InvalidParameter {
                 name: "backward_max_sweeps",
@@ -119,6 +135,7 @@ impl SoftStarParams {
             time_limit: self.time_limit,
             expected_features: self.expected_features,
             state_values: self.state_values,
+            batch_width: self.batch_width,
             trace_every: self.trace_every.max(1),
             divergence_log_mass: self.divergence_log_mass,
             backward_tolerance: self.backward_tolerance,
@@ -139,6 +156,7 @@ pub struct SoftStar {
     pub(crate) time_limit: Option<Duration>,
     pub(crate) expected_features: bool,
     pub(crate) state_values: bool,
+    pub(crate) batch_width: f64,
     pub(crate) trace_every: u64,
     pub(crate) divergence_log_mass: f64,
     pub(crate) backward_tolerance: f64,

@@ -62,6 +62,12 @@ impl IndexedMaxHeap {
         }
     }
 
+    /// The highest priority queued, if any. O(1).
+    #[must_use]
+    pub fn peek_priority(&self) -> Option<f64> {
+        self.slots.first().map(|&(p, _)| p)
+    }
+
     /// Removes and returns the highest-priority entry. O(log n).
     pub fn pop(&mut self) -> Option<(f64, u32)> {
         let last = self.slots.pop()?;

@@ -24,6 +24,12 @@ type FxMap<K, V> = HashMap<K, V, ioc_core::hash::FxBuild>;
 
 const UNEXPANDED: u64 = u64::MAX;
 
+/// Linear-space pushes stay exact in `f64` as long as every factor is above `e^{-LINEAR_SPAN}`:
+/// a state whose edge weights span more than this many nats stores them as logarithms, and a
+/// batch source whose push is this far below the batch's largest is pushed in log space, so
+/// products of two factors stay above `e^{-2 LINEAR_SPAN}`, far from underflow (`e^{-708}`).
+const LINEAR_SPAN: f64 = 300.0;
+
 /// The exact bound is recomputed (O(queue)) once the work since the last recomputation reaches
 /// this multiple of the queue length, so upkeep costs at most 1/4 of the search itself.
 const CHECK_WORK_RATIO: u64 = 4;
@@ -57,20 +63,34 @@ pub(crate) struct Search<'d, D: Direction> {
     /// `ln` of a lower bound on the target mass of paths from each state (incl. the empty path
     /// at a target), from the explored subgraph; `-inf` where unknown.
     h_low: Vec<f64>,
+    /// `ln(e^{-h_hat} - low)` per state (see [`Self::gap`]), kept in step with both.
+    log_gap: Vec<f64>,
+    /// Relaxations at the last bound refresh.
+    relaxations_at_refresh: u64,
     /// `ln` of the mass lower bound of the queue, `sum r(s) low(s)`, at the last check.
     log_low: f64,
-    /// Pops at the last bound refresh.
-    pops_at_refresh: u64,
     /// Whether each state is a target (cached: the check may be costly for domains).
     target: Vec<bool>,
     settled: Vec<f64>,
     resid: Vec<f64>,
     edge_start: Vec<u64>,
     edge_len: Vec<u32>,
+    /// Expanded states: in expansion order, or (sweep mode) by reached mass, largest first.
     order: Vec<u32>,
+    order_keys: Vec<(f64, u32)>,
     e_target: Vec<u32>,
-    e_logw: Vec<f64>,
+    /// Edge weights: `A(s,t) e^{-scale(s)}` in linear space (so a push is one multiply-add),
+    /// or `ln A(s,t)` for the rare states whose weights span more than [`LINEAR_SPAN`] nats.
+    e_w: Vec<f64>,
+    /// Per state: `ln` of its largest edge weight, or `NaN` if its edges are stored as logs.
+    edge_scale: Vec<f64>,
     e_action: Vec<u32>,
+    /// Batch scratch: `(id, ln amount)` popped this step, linear accumulators per state, and
+    /// the states they touched.
+    batch: Vec<(u32, f64)>,
+    acc: Vec<f64>,
+    touched: Vec<u32>,
+    logw_scratch: Vec<f64>,
     heap: IndexedMaxHeap,
     /// `ln` of the mass that has reached a target.
     arrived: f64,
@@ -81,6 +101,12 @@ pub(crate) struct Search<'d, D: Direction> {
     pub relaxations: u64,
     work_since_check: u64,
     pub pruned: bool,
+    /// Explore-and-sweep mode (bound refresh on, no beam): the queue holds only unexpanded
+    /// states; residual returning to expanded states is propagated by sweeps in rounds.
+    sweep_mode: bool,
+    /// Sweep mode: whether, at the last check, residual held by expanded states accounted for
+    /// more of the bound's width than the frontier did (then rounds, not expansions, narrow it).
+    interior_dominates: bool,
     scratch: Vec<Transition<D::State>>,
     removed: Vec<(f64, u32)>,
     pub trace: Vec<TracePoint>,
@@ -99,16 +125,23 @@ impl<'d, D: Direction> Search<'d, D> {
             h_hat: Vec::new(),
             target: Vec::new(),
             h_low: Vec::new(),
+            log_gap: Vec::new(),
+            relaxations_at_refresh: 0,
             log_low: f64::NEG_INFINITY,
-            pops_at_refresh: 0,
             settled: Vec::new(),
             resid: Vec::new(),
             edge_start: Vec::new(),
             edge_len: Vec::new(),
             order: Vec::new(),
+            order_keys: Vec::new(),
             e_target: Vec::new(),
-            e_logw: Vec::new(),
+            e_w: Vec::new(),
+            edge_scale: Vec::new(),
             e_action: Vec::new(),
+            batch: Vec::new(),
+            acc: Vec::new(),
+            touched: Vec::new(),
+            logw_scratch: Vec::new(),
             heap: IndexedMaxHeap::new(),
             arrived: f64::NEG_INFINITY,
             log_r: f64::NEG_INFINITY,
@@ -117,6 +150,8 @@ impl<'d, D: Direction> Search<'d, D> {
             relaxations: 0,
             work_since_check: 0,
             pruned: false,
+            sweep_mode: cfg.refine_heuristic && cfg.beam_width.is_none(),
+            interior_dominates: false,
             scratch: Vec::new(),
             removed: Vec::new(),
             trace: Vec::new(),
@@ -152,15 +187,18 @@ impl<'d, D: Direction> Search<'d, D> {
         self.h_hat.push(h);
         let target = self.dir.is_target(&s);
         self.target.push(target);
-        self.h_low.push(if target && self.dir.target_is_terminal() {
+        let low = if target && self.dir.target_is_terminal() {
             0.0
         } else {
             f64::NEG_INFINITY
-        });
+        };
+        self.h_low.push(low);
+        self.log_gap.push(Self::gap(h, low));
         self.settled.push(f64::NEG_INFINITY);
         self.resid.push(f64::NEG_INFINITY);
         self.edge_start.push(UNEXPANDED);
         self.edge_len.push(0);
+        self.edge_scale.push(f64::NAN);
         Ok(id)
     }
 
@@ -169,7 +207,24 @@ impl<'d, D: Direction> Search<'d, D> {
         let i = id as usize;
         let r = log_add_exp(self.resid[i], log_amount);
         self.resid[i] = r;
-        self.heap.push_or_increase(id, r - self.h_hat[i]);
+        if !(self.sweep_mode && self.edge_start[i] != UNEXPANDED) {
+            self.heap.push_or_increase(id, r + self.log_gap[i]);
+        }
+    }
+
+    /// `ln(U(s) - low(s))`, `U = e^{-h_hat}`: how much a unit of residual at `s` contributes to
+    /// the width of the bound. Queue priorities are `ln r(s) + gap(s)`, so the search spends
+    /// its pops where the bound is loose: a state whose goal mass is already pinned down
+    /// (`low = U`) can hold residual without widening the interval.
+    fn gap(h_hat: f64, h_low: f64) -> f64 {
+        let up = -h_hat;
+        if h_low == f64::NEG_INFINITY {
+            up
+        } else if h_low >= up {
+            f64::NEG_INFINITY
+        } else {
+            ioc_core::numerics::log_sub_exp(up, h_low)
+        }
     }
 
     fn expand(&mut self, id: u32) -> Result<()> {
@@ -178,7 +233,7 @@ impl<'d, D: Direction> Search<'d, D> {
         scratch.clear();
         self.dir.neighbours(&s, &mut scratch);
         let start = self.e_target.len() as u64;
-        let outcome = self.store_edges(&s, &scratch);
+        let outcome = self.store_edges(id, &s, &scratch);
         self.scratch = scratch;
         outcome?;
         self.edge_start[id as usize] = start;
@@ -188,12 +243,20 @@ impl<'d, D: Direction> Search<'d, D> {
         Ok(())
     }
 
-    fn store_edges(&mut self, s: &D::State, transitions: &[Transition<D::State>]) -> Result<()> {
+    fn store_edges(
+        &mut self,
+        id: u32,
+        s: &D::State,
+        transitions: &[Transition<D::State>],
+    ) -> Result<()> {
         let keep_actions = self.cfg.expected_features;
+        let mut logw_all = std::mem::take(&mut self.logw_scratch);
+        logw_all.clear();
         for tr in transitions {
             let cost = self.dir.cost(s, tr);
             let logw = tr.log_prob - cost;
             if logw.is_nan() || logw == f64::INFINITY {
+                self.logw_scratch = logw_all;
                 return Err(Error::NonFinite {
                     what: format!(
                         "transition {s:?} -> {:?} (action {}) has cost {cost}",
@@ -201,56 +264,90 @@ impl<'d, D: Direction> Search<'d, D> {
                     ),
                 });
             }
+            logw_all.push(logw);
+        }
+        let scale = logw_all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let lowest = logw_all.iter().copied().fold(f64::INFINITY, f64::min);
+        let linear = scale > f64::NEG_INFINITY && scale - lowest <= LINEAR_SPAN;
+        self.edge_scale[id as usize] = if linear { scale } else { f64::NAN };
+        let mut outcome = Ok(());
+        for (tr, &logw) in transitions.iter().zip(&logw_all) {
             if logw == f64::NEG_INFINITY {
                 continue;
             }
-            let t = self.intern(tr.next)?;
+            let t = match self.intern(tr.next) {
+                Ok(t) => t,
+                Err(e) => {
+                    outcome = Err(e);
+                    break;
+                }
+            };
             self.e_target.push(t);
-            self.e_logw.push(logw);
+            self.e_w
+                .push(if linear { (logw - scale).exp() } else { logw });
             if keep_actions {
                 self.e_action.push(tr.action);
             }
         }
-        Ok(())
+        self.logw_scratch = logw_all;
+        outcome
     }
 
-    /// Pops the best queued state and propagates its residual. Returns `false` when the queue
-    /// is empty.
+    /// `ln A` of edge `e`, which leaves state `i`.
+    #[inline]
+    fn log_weight(&self, i: usize, e: usize) -> f64 {
+        let scale = self.edge_scale[i];
+        if scale.is_nan() {
+            self.e_w[e]
+        } else {
+            scale + self.e_w[e].ln()
+        }
+    }
+
+    /// Adds `e^{push}` to state `t`: to `arrived` (and, at a terminal target, its settled
+    /// mass) or to its residual.
+    #[inline]
+    fn deliver(&mut self, t: u32, push: f64, terminal: bool) {
+        if self.target[t as usize] {
+            self.arrived = log_add_exp(self.arrived, push);
+            if terminal {
+                self.settled[t as usize] = log_add_exp(self.settled[t as usize], push);
+                return;
+            }
+        }
+        self.add_residual(t, push);
+    }
+
+    /// Pops a batch of the best queued states and propagates their residuals. Returns `false`
+    /// when the queue is empty.
+    ///
+    /// The batch is every queued state whose priority is within `batch_width` nats of the
+    /// best (at least one state, at most `max_pops` in all). Order does not affect soundness:
+    /// every push only moves mass, so the bound holds after any set of pops. Batching lets the
+    /// pushes of the batch accumulate in linear space (one multiply-add per edge) with one
+    /// heap update per touched state instead of one per edge.
     pub fn step(&mut self) -> Result<bool> {
-        let Some((_, id)) = self.heap.pop() else {
+        let Some((top, first)) = self.heap.pop() else {
             return Ok(false);
         };
-        let i = id as usize;
-        let amount = std::mem::replace(&mut self.resid[i], f64::NEG_INFINITY);
-        if amount > self.cfg.divergence_log_mass {
-            return Err(Error::Divergent {
-                log_mass: amount,
-                state: format!("{:?}", self.states[i]),
-            });
+        let mut batch = std::mem::take(&mut self.batch);
+        batch.clear();
+        batch.push((first, f64::NEG_INFINITY));
+        let floor = top - self.cfg.batch_width;
+        let cap = self
+            .cfg
+            .max_pops
+            .map_or(usize::MAX, |m| {
+                usize::try_from(m.saturating_sub(self.pops)).unwrap_or(usize::MAX)
+            })
+            .max(1);
+        while batch.len() < cap && self.heap.peek_priority().is_some_and(|p| p >= floor) {
+            let (_, id) = self.heap.pop().expect("peeked");
+            batch.push((id, f64::NEG_INFINITY));
         }
-        self.settled[i] = log_add_exp(self.settled[i], amount);
-        self.pops += 1;
-        if self.edge_start[i] == UNEXPANDED {
-            self.expand(id)?;
-        }
-        let lo = self.edge_start[i] as usize;
-        let hi = lo + self.edge_len[i] as usize;
-        let terminal = self.dir.target_is_terminal();
-        for e in lo..hi {
-            let t = self.e_target[e];
-            let push = amount + self.e_logw[e];
-            if self.target[t as usize] {
-                self.arrived = log_add_exp(self.arrived, push);
-                if terminal {
-                    self.settled[t as usize] = log_add_exp(self.settled[t as usize], push);
-                    continue;
-                }
-            }
-            self.add_residual(t, push);
-        }
-        let relaxed = (hi - lo) as u64;
-        self.relaxations += relaxed;
-        self.work_since_check += relaxed + 1;
+        let outcome = self.push_batch(&mut batch);
+        self.batch = batch;
+        outcome?;
         if let Some(k) = self.cfg.beam_width {
             if self.heap.len() > k + k / 4 + 1 {
                 let mut removed = std::mem::take(&mut self.removed);
@@ -265,11 +362,149 @@ impl<'d, D: Direction> Search<'d, D> {
         Ok(true)
     }
 
-    /// Whether a bound refresh is due: pops since the last one exceed four times the number of
-    /// expanded states, i.e. mass keeps returning to explored states (a refresh costs about as
-    /// much as those pops did).
-    pub fn refresh_due(&self) -> bool {
-        self.cfg.refine_heuristic && self.pops >= self.pops_at_refresh + 4 * self.expanded.max(1)
+    /// Settles and propagates the residuals of the (already popped) states in `batch`.
+    fn push_batch(&mut self, batch: &mut [(u32, f64)]) -> Result<()> {
+        for entry in batch.iter_mut() {
+            let i = entry.0 as usize;
+            let amount = std::mem::replace(&mut self.resid[i], f64::NEG_INFINITY);
+            if amount > self.cfg.divergence_log_mass {
+                return Err(Error::Divergent {
+                    log_mass: amount,
+                    state: format!("{:?}", self.states[i]),
+                });
+            }
+            self.settled[i] = log_add_exp(self.settled[i], amount);
+            entry.1 = amount;
+            self.pops += 1;
+            if self.edge_start[i] == UNEXPANDED {
+                self.expand(entry.0)?;
+            }
+        }
+        // The batch's common scale: its largest push (amount + scale of the source's weights).
+        let top = batch
+            .iter()
+            .map(|&(id, amount)| amount + self.edge_scale[id as usize])
+            .filter(|x| !x.is_nan())
+            .fold(f64::NEG_INFINITY, f64::max);
+        if self.acc.len() < self.states.len() {
+            self.acc.resize(self.states.len(), 0.0);
+        }
+        let terminal = self.dir.target_is_terminal();
+        let mut relaxed = 0u64;
+        for &(id, amount) in batch.iter() {
+            let i = id as usize;
+            let lo = self.edge_start[i] as usize;
+            let hi = lo + self.edge_len[i] as usize;
+            relaxed += (hi - lo) as u64;
+            let offset = amount + self.edge_scale[i] - top;
+            if offset >= -LINEAR_SPAN {
+                // Linear accumulation: c * w stays above e^{-2 LINEAR_SPAN}.
+                let c = offset.exp();
+                for e in lo..hi {
+                    let t = self.e_target[e] as usize;
+                    if self.acc[t] == 0.0 {
+                        self.touched.push(t as u32);
+                    }
+                    self.acc[t] += c * self.e_w[e];
+                }
+            } else {
+                // Log-encoded weights, or a push far below the batch's scale (or -inf amount).
+                if amount == f64::NEG_INFINITY {
+                    continue;
+                }
+                for e in lo..hi {
+                    let push = amount + self.log_weight(i, e);
+                    self.deliver(self.e_target[e], push, terminal);
+                }
+            }
+        }
+        let mut touched = std::mem::take(&mut self.touched);
+        for &t in &touched {
+            let a = std::mem::replace(&mut self.acc[t as usize], 0.0);
+            if a > 0.0 {
+                self.deliver(t, top + a.ln(), terminal);
+            }
+        }
+        touched.clear();
+        self.touched = touched;
+        self.relaxations += relaxed;
+        self.work_since_check += relaxed + batch.len() as u64;
+        Ok(())
+    }
+
+    /// Whether no state is queued.
+    pub fn queue_empty(&self) -> bool {
+        self.heap.is_empty()
+    }
+
+    /// Whether explore-and-sweep mode is on (see [`Self::round`]).
+    pub fn sweep_mode(&self) -> bool {
+        self.sweep_mode
+    }
+
+    /// Re-orders the expanded states by the mass that has reached them, largest first: a proxy
+    /// for increasing distance from the source, so that a push sweep in this order carries
+    /// mass along near-optimal paths in one pass and a backward sweep (reverse order) carries
+    /// goal values back the same way. (Expansion order is a poor proxy under a good heuristic:
+    /// states on the optimal corridor tie on `f` and are expanded in no particular order.)
+    fn order_by_reached_mass(&mut self) {
+        let mut keyed = std::mem::take(&mut self.order_keys);
+        keyed.clear();
+        keyed.extend(self.order.iter().map(|&id| {
+            let i = id as usize;
+            (log_add_exp(self.settled[i], self.resid[i]), id)
+        }));
+        keyed.sort_unstable_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        self.order.clear();
+        self.order.extend(keyed.iter().map(|&(_, id)| id));
+        self.order_keys = keyed;
+    }
+
+    /// Whether a bound refresh (or, in sweep mode, a round) is due: the search has done
+    /// `ratio` times as much work since the last one as there are explored transitions, so
+    /// the upkeep costs a fixed multiple of the search while following the explored set's growth.
+    pub fn refresh_due(&self, ratio: f64) -> bool {
+        self.cfg.refine_heuristic
+            && self.relaxations as f64
+                >= self.relaxations_at_refresh as f64 + ratio * self.e_target.len() as f64
+    }
+
+    /// One round of explore-and-sweep mode: `push_sweeps` sweeps in expansion order move the
+    /// residual held by expanded states on (to targets and to the frontier, whose priorities
+    /// rise), then `back_sweeps` refresh sweeps tighten both ends of the bound.
+    ///
+    /// This is Theorem 2's reading of the bound made incremental: the explored set grows one
+    /// best-first frontier expansion at a time (each state is popped once), and the values
+    /// inside it are solved by sweeps rather than by re-popping states as mass returns around
+    /// cycles, which on large grids costs hundreds of pops per state.
+    pub fn round(&mut self, push_sweeps: usize, back_sweeps: usize) -> Result<()> {
+        let terminal = self.dir.target_is_terminal();
+        self.order_by_reached_mass();
+        for _ in 0..push_sweeps {
+            for k in 0..self.order.len() {
+                let i = self.order[k] as usize;
+                let amount = std::mem::replace(&mut self.resid[i], f64::NEG_INFINITY);
+                if amount == f64::NEG_INFINITY {
+                    continue;
+                }
+                if amount > self.cfg.divergence_log_mass {
+                    return Err(Error::Divergent {
+                        log_mass: amount,
+                        state: format!("{:?}", self.states[i]),
+                    });
+                }
+                self.settled[i] = log_add_exp(self.settled[i], amount);
+                let lo = self.edge_start[i] as usize;
+                let hi = lo + self.edge_len[i] as usize;
+                for e in lo..hi {
+                    let push = amount + self.log_weight(i, e);
+                    self.deliver(self.e_target[e], push, terminal);
+                }
+                self.relaxations += (hi - lo) as u64;
+            }
+        }
+        self.refresh_bounds(back_sweeps);
+        Ok(())
     }
 
     /// Tightens both sides of the bound with `sweeps` Gauss–Seidel sweeps over the explored
@@ -280,7 +515,7 @@ impl<'d, D: Direction> Search<'d, D> {
     /// - lower: the same recursion with `0` on unexpanded states, started from below, so every
     ///   value is the mass of a subset of target paths: `low(s) <= H(s)` at any time.
     pub fn refresh_bounds(&mut self, sweeps: usize) {
-        self.pops_at_refresh = self.pops;
+        self.relaxations_at_refresh = self.relaxations;
         let terminal = self.dir.target_is_terminal();
         for _ in 0..sweeps {
             for k in (0..self.order.len()).rev() {
@@ -298,7 +533,7 @@ impl<'d, D: Direction> Search<'d, D> {
                 low.add(base);
                 for e in lo..hi {
                     let t = self.e_target[e] as usize;
-                    let w = self.e_logw[e];
+                    let w = self.log_weight(i, e);
                     let up_t = if self.target[t] && terminal {
                         0.0
                     } else {
@@ -317,15 +552,29 @@ impl<'d, D: Direction> Search<'d, D> {
                 }
             }
         }
-        let (resid, h_hat) = (&self.resid, &self.h_hat);
+        for (gap, (&h, &low)) in self
+            .log_gap
+            .iter_mut()
+            .zip(self.h_hat.iter().zip(&self.h_low))
+        {
+            *gap = Self::gap(h, low);
+        }
+        let (resid, gap) = (&self.resid, &self.log_gap);
         self.heap
-            .reprioritize(|id| resid[id as usize] - h_hat[id as usize]);
+            .reprioritize(|id| resid[id as usize] + gap[id as usize]);
     }
 
     /// Whether enough work has happened since the last exact bound computation that another
     /// one costs at most as much as the work itself (keeps bound upkeep out of the hot loop).
-    pub fn check_due(&self) -> bool {
-        self.work_since_check >= CHECK_WORK_RATIO * self.heap.len() as u64 || self.heap.is_empty()
+    pub fn check_due(&self, round_ratio: f64) -> bool {
+        if self.heap.is_empty() {
+            return true;
+        }
+        if self.sweep_mode {
+            self.interior_dominates || self.refresh_due(round_ratio)
+        } else {
+            self.work_since_check >= CHECK_WORK_RATIO * self.heap.len() as u64
+        }
     }
 
     /// Recomputes `R` exactly from the queue and records a trace point.
@@ -335,15 +584,32 @@ impl<'d, D: Direction> Search<'d, D> {
         let terminal = self.dir.target_is_terminal();
         let mut upper = ioc_core::numerics::LogSumExp::new();
         let mut low = ioc_core::numerics::LogSumExp::new();
-        for (priority, id) in self.heap.iter() {
-            upper.add(priority);
-            let i = id as usize;
+        // Width of the bound held by expanded (interior) and unexpanded (frontier) states.
+        let mut interior = ioc_core::numerics::LogSumExp::new();
+        let mut frontier = ioc_core::numerics::LogSumExp::new();
+        let mut add = |i: usize| {
+            upper.add(self.resid[i] - self.h_hat[i]);
+            let width = if self.edge_start[i] == UNEXPANDED {
+                &mut frontier
+            } else {
+                &mut interior
+            };
+            width.add(self.resid[i] + self.log_gap[i]);
             // At a non-terminal target the empty path was counted on arrival: use only the
             // mass of paths that leave and come back (dropped here: a lower bound may omit it).
             if !self.target[i] || terminal {
                 low.add(self.resid[i] + self.h_low[i]);
             }
+        };
+        if self.sweep_mode {
+            // Expanded states hold residual outside the queue.
+            (0..self.resid.len())
+                .filter(|&i| self.resid[i] > f64::NEG_INFINITY)
+                .for_each(&mut add);
+        } else {
+            self.heap.iter().for_each(|(_, id)| add(id as usize));
         }
+        self.interior_dominates = self.sweep_mode && interior.value() > frontier.value();
         self.log_r = upper.value();
         self.log_low = low.value();
         let status = self.status();
@@ -379,7 +645,7 @@ impl<'d, D: Direction> Search<'d, D> {
         Status {
             lower,
             upper: log_add_exp(self.arrived, self.log_r),
-            exhausted: self.heap.is_empty(),
+            exhausted: self.heap.is_empty() && self.log_r == f64::NEG_INFINITY,
         }
     }
 
@@ -437,7 +703,8 @@ impl<'d, D: Direction> Search<'d, D> {
                 let hi = lo + self.edge_len[i] as usize;
                 terms.clear();
                 terms.push(base[i]);
-                terms.extend((lo..hi).map(|e| self.e_logw[e] + y[self.e_target[e] as usize]));
+                terms
+                    .extend((lo..hi).map(|e| self.log_weight(i, e) + y[self.e_target[e] as usize]));
                 let new = log_sum_exp(&terms);
                 let old = y[i];
                 // Both -inf means no change; one -inf means the value appeared this sweep.
@@ -485,7 +752,7 @@ impl<'d, D: Direction> Search<'d, D> {
                 let lo = self.edge_start[i] as usize;
                 for e in lo..lo + self.edge_len[i] as usize {
                     let t = self.e_target[e] as usize;
-                    let push = amount + self.e_logw[e];
+                    let push = amount + self.log_weight(i, e);
                     if self.target[t] {
                         self.arrived = log_add_exp(self.arrived, push);
                         if terminal {
@@ -534,7 +801,7 @@ impl<'d, D: Direction> Search<'d, D> {
             let lo = self.edge_start[i] as usize;
             for e in lo..lo + self.edge_len[i] as usize {
                 let t = self.e_target[e] as usize;
-                let p = (x[i] + self.e_logw[e] + y[t] - log_z).exp();
+                let p = (x[i] + self.log_weight(i, e) + y[t] - log_z).exp();
                 if p == 0.0 || !p.is_finite() {
                     continue;
                 }

@@ -99,6 +99,15 @@ fn params() -> impl Strategy<Value = (u64, RandomGraphParams, f64)> {
         )
 }
 
+/// Batch widths: one state per pop (Algorithm 4 as printed), the default, and full sweeps.
+fn batch_width() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        Just(0.0),
+        Just(softstar::DEFAULT_BATCH_WIDTH),
+        Just(f64::INFINITY)
+    ]
+}
+
 fn exact_of(graph: &ExplicitGraph, theta: &[f64]) -> ExactSolution<u32> {
     let options = ExactOptions {
         expected_features: true,
@@ -123,39 +132,48 @@ proptest! {
     /// At eps = 1e-9 forward and bidirectional SoftStar match exact ln Z within 1e-6 and the
     /// expected feature counts within 1e-6 relative.
     #[test]
-    fn tight_tolerance_matches_exact((seed, p, alpha) in params()) {
+    fn tight_tolerance_matches_exact((seed, p, alpha) in params(), width in batch_width()) {
         let graph = random_graph(seed, p);
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
         let guided = Scaled::new(&graph, &exact, alpha);
-        let engine = SoftStarParams::new(1e-9).validate().unwrap();
-        for (name, out) in [("forward", engine.run(&guided, &theta)), ("bidirectional", engine.run_bidirectional(&guided, &theta))] {
-            let out = out.unwrap();
-            prop_assert!(out.converged, "{name} did not converge");
-            prop_assert!((out.log_partition - exact.log_partition).abs() <= 1e-6,
-                "{name}: ln Z {} vs exact {}", out.log_partition, exact.log_partition);
-            assert_features_close(out.expected_features.as_ref().unwrap(), exact.expected_features.as_ref().unwrap())?;
+        let mut sweeping = SoftStarParams::new(1e-9);
+        sweeping.batch_width = width;
+        let mut fixed = sweeping.clone();
+        fixed.refine_heuristic = false;
+        for (mode, settings) in [("explore-and-sweep", sweeping), ("fixed heuristic", fixed)] {
+            let engine = settings.validate().unwrap();
+            for (name, out) in [("forward", engine.run(&guided, &theta)), ("bidirectional", engine.run_bidirectional(&guided, &theta))] {
+                let out = out.unwrap();
+                prop_assert!(out.converged, "{mode} {name} did not converge");
+                prop_assert!((out.log_partition - exact.log_partition).abs() <= 1e-6,
+                    "{mode} {name}: ln Z {} vs exact {}", out.log_partition, exact.log_partition);
+                assert_features_close(out.expected_features.as_ref().unwrap(), exact.expected_features.as_ref().unwrap())?;
+            }
         }
     }
 
     /// At any tolerance the reported bound covers the true error, the estimate is a lower
     /// bound, and a converged run is within eps; beam search never claims a bound it lacks.
     #[test]
-    fn bound_covers_true_error((seed, p, alpha) in params(), eps in 1e-6f64..2.0, beam in 1usize..20) {
+    fn bound_covers_true_error((seed, p, alpha) in params(), eps in 1e-6f64..2.0, beam in 1usize..20, width in batch_width()) {
         let graph = random_graph(seed, p);
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
         let guided = Scaled::new(&graph, &exact, alpha);
         let mut settings = SoftStarParams::new(eps);
         settings.expected_features = false;
+        settings.batch_width = width;
         let engine = settings.clone().validate().unwrap();
         let unguided = settings.clone().unguided().validate().unwrap();
-        let mut refining = settings.clone();
-        refining.refine_heuristic = true;
+        let mut fixed = settings.clone();
+        fixed.refine_heuristic = false;
+        let fixed = fixed.validate().unwrap();
         let runs = [
             engine.run(&guided, &theta).unwrap(),
-            refining.validate().unwrap().run(&guided, &theta).unwrap(),
+            fixed.run(&guided, &theta).unwrap(),
             engine.run_bidirectional(&guided, &theta).unwrap(),
+            fixed.run_bidirectional(&guided, &theta).unwrap(),
             unguided.run(&guided, &theta).unwrap(),
         ];
         for out in &runs {

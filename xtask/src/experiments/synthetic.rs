@@ -170,11 +170,34 @@ impl Run {
 struct GraphResult {
     key: &'static str,
     title: String,
+    mode: Mode,
     nodes: u64,
     edges: u64,
     exact: Exact,
     all_h: Spread,
     runs: Vec<Run>,
+}
+
+/// Which SoftStar configuration a graph is measured with (see `docs/softstar.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// The thesis's search: fixed heuristic `alpha * h_soft`, states re-popped as mass
+    /// returns, pushes batched in linear space. Best where every state has many successors
+    /// (the full graph): its per-edge cost is one multiply-add.
+    FixedHeuristic,
+    /// The engine's default: each state expanded once, values inside the explored set solved
+    /// by sweeps, bound refreshed from both ends. Best on sparse graphs with long paths (the
+    /// grid), where re-popping costs hundreds of pops per state.
+    ExploreAndSweep,
+}
+
+impl Mode {
+    fn name(self) -> &'static str {
+        match self {
+            Self::FixedHeuristic => "fixed heuristic (thesis Algorithm 4, batched pushes)",
+            Self::ExploreAndSweep => "explore-and-sweep (engine default: bound refresh on)",
+        }
+    }
 }
 
 /// `alpha * h`, with `0 * inf = 0` (the unguided heuristic) rather than `NaN`.
@@ -229,6 +252,7 @@ fn run_one<G>(
     exact: &Exact,
     cap: Duration,
     alpha: f64,
+    mode: Mode,
 ) -> Result<Run>
 where
     G: Model<State = u32> + Copy,
@@ -239,9 +263,8 @@ where
         heuristic: move |s: &u32| scaled(alpha, h[*s as usize]),
     };
     let engine = SoftStarParams {
-        // The thesis's search: the fixed heuristic alpha * h_soft, no refinement.
         guided: true,
-        refine_heuristic: false,
+        refine_heuristic: mode == Mode::ExploreAndSweep,
         time_limit: Some(cap),
         expected_features: false,
         state_values: true,
@@ -305,7 +328,14 @@ where
 
 /// Runs `SoftStar` with `h_hat = alpha * h_soft` for every alpha. A failed run is logged and
 /// recorded (with its error) instead of ending the sweep.
-fn sweep<G>(ctx: &Context, label: &str, graph: G, exact: &Exact, cap: Duration) -> Vec<Run>
+fn sweep<G>(
+    ctx: &Context,
+    label: &str,
+    graph: G,
+    exact: &Exact,
+    cap: Duration,
+    mode: Mode,
+) -> Vec<Run>
 where
     G: Model<State = u32> + Copy,
 {
@@ -316,7 +346,7 @@ where
             "{label}: SoftStar alpha = {alpha} (cap {})",
             fmt_seconds(cap.as_secs_f64())
         ));
-        let run = run_one(ctx, label, graph, exact, cap, alpha).unwrap_or_else(|e| {
+        let run = run_one(ctx, label, graph, exact, cap, alpha, mode).unwrap_or_else(|e| {
             ctx.log(format!("  {label} alpha={alpha}: FAILED: {e:#}"));
             Run::failed(alpha, format!("{e:#}"))
         });
@@ -386,7 +416,7 @@ fn measure<G>(
     graph: G,
     edges: u64,
     exact: Exact,
-    cap: Duration,
+    (cap, mode): (Duration, Mode),
 ) -> GraphResult
 where
     G: Model<State = u32> + Copy,
@@ -397,10 +427,11 @@ where
         wall_cpu(exact.seconds, exact.cpu_seconds),
         exact.spectral_radius
     ));
-    let runs = sweep(ctx, key, graph, &exact, cap);
+    let runs = sweep(ctx, key, graph, &exact, cap, mode);
     GraphResult {
         key,
         title,
+        mode,
         nodes: exact.h.len() as u64,
         edges,
         all_h: Spread::of(
@@ -425,6 +456,7 @@ impl GraphResult {
                 "log_partition": self.exact.log_partition,
             },
             "h_soft_all_states": self.all_h,
+            "softstar_mode": self.mode.name(),
             "graph": extra,
             "softstar": self.runs,
         })
@@ -602,7 +634,7 @@ fn grid_notes(d: &mut String, grid: &GraphResult) {
     if let (Some(g0), Some(g1)) = (grid.run(0.0), grid.run(1.0)) {
         let _ = writeln!(
             d,
-            "- **Grid: real pruning.** On the grid h_soft ranges from {:.1} to {:.1} over non-goal nodes (std {:.1}), so the heuristic does reorder the search: alpha = 0 expanded {} distinct states, alpha = 1 expanded {} (ratio {:.1}) of {} nodes. Mass also keeps flowing around the grid's many short cycles, so states are re-expanded: {:.0} expansions per state at alpha = 0, {:.0} at alpha = 1.",
+            "- **Grid: real pruning.** On the grid h_soft ranges from {:.1} to {:.1} over non-goal nodes (std {:.1}), so the heuristic does reorder the search: alpha = 0 expanded {} distinct states, alpha = 1 expanded {} (ratio {:.1}) of {} nodes. Pops per distinct state: {:.0} at alpha = 0, {:.0} at alpha = 1 (1 means each state was expanded once and mass returning around the grid's short cycles was handled by sweeps).",
             grid.all_h.min,
             grid.all_h.max,
             grid.all_h.std,
@@ -696,7 +728,7 @@ impl Experiment for Synthetic {
             full_graph,
             full_graph.num_edges(),
             exact,
-            plan.time_cap,
+            (plan.time_cap, Mode::FixedHeuristic),
         );
         let grid_graph = GridGraph::new(plan.grid_side, plan.grid_side, SEED_GRID);
         let exact = exact_grid(ctx, &grid_graph)?;
@@ -707,7 +739,7 @@ impl Experiment for Synthetic {
             grid_graph,
             grid_graph.num_edges(),
             exact,
-            plan.time_cap,
+            (plan.time_cap, Mode::ExploreAndSweep),
         );
 
         let mut figures = Vec::new();
@@ -822,12 +854,13 @@ fn markdown(quick: bool, plan: &Plan, graphs: [(&GraphResult, bool); 2]) -> Stri
     for (g, drawn) in graphs {
         let _ = writeln!(
             m,
-            "### {}\n\n{} nodes, {} edges; exact ln Z = {:.6} in {}.\n",
+            "### {}\n\n{} nodes, {} edges; exact ln Z = {:.6} in {}. SoftStar: {}.\n",
             g.title,
             fmt_count(g.nodes),
             fmt_count(g.edges),
             g.exact.log_partition,
-            wall_cpu(g.exact.seconds, g.exact.cpu_seconds)
+            wall_cpu(g.exact.seconds, g.exact.cpu_seconds),
+            g.mode.name()
         );
         m.push_str(&g.table());
         if drawn {
