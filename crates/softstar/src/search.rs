@@ -53,6 +53,29 @@ impl Status {
     }
 }
 
+/// Edges in a dense batch above which its pushes are split over two threads.
+const PARALLEL_EDGES: u64 = 1 << 20;
+
+/// `acc[t] += c * w` over the edges of each source: the inner loop of a dense batch.
+fn accumulate(sources: &[(usize, usize, f64)], targets: &[u32], weights: &[f64], acc: &mut [f64]) {
+    for &(lo, hi, c) in sources {
+        for (&t, &w) in targets[lo..hi].iter().zip(&weights[lo..hi]) {
+            acc[t as usize] += c * w;
+        }
+    }
+}
+
+/// Per-state buffers of the linear-space push sweeps (kept between rounds to avoid
+/// reallocating): scale, residual, mass pushed and mass arrived at a target, all relative to
+/// the scale.
+#[derive(Default)]
+struct SweepScratch {
+    sigma: Vec<f64>,
+    rho: Vec<f64>,
+    pushed: Vec<f64>,
+    arrived: Vec<f64>,
+}
+
 /// One run of SoftStar in one direction.
 pub(crate) struct Search<'d, D: Direction> {
     dir: &'d D,
@@ -78,6 +101,7 @@ pub(crate) struct Search<'d, D: Direction> {
     /// Expanded states: in expansion order, or (sweep mode) by reached mass, largest first.
     order: Vec<u32>,
     order_keys: Vec<(f64, u32)>,
+    sweep_scratch: SweepScratch,
     e_target: Vec<u32>,
     /// Edge weights: `A(s,t) e^{-scale(s)}` in linear space (so a push is one multiply-add),
     /// or `ln A(s,t)` for the rare states whose weights span more than [`LINEAR_SPAN`] nats.
@@ -89,6 +113,12 @@ pub(crate) struct Search<'d, D: Direction> {
     /// the states they touched.
     batch: Vec<(u32, f64)>,
     acc: Vec<f64>,
+    /// Second accumulator, for the other thread of a large dense batch.
+    acc2: Vec<f64>,
+    /// `(first edge, end edge, factor)` of the batch's linearly pushed sources.
+    linear_sources: Vec<(usize, usize, f64)>,
+    /// Threads a large dense batch may use.
+    threads: usize,
     touched: Vec<u32>,
     logw_scratch: Vec<f64>,
     heap: IndexedMaxHeap,
@@ -134,12 +164,16 @@ impl<'d, D: Direction> Search<'d, D> {
             edge_len: Vec::new(),
             order: Vec::new(),
             order_keys: Vec::new(),
+            sweep_scratch: SweepScratch::default(),
             e_target: Vec::new(),
             e_w: Vec::new(),
             edge_scale: Vec::new(),
             e_action: Vec::new(),
             batch: Vec::new(),
             acc: Vec::new(),
+            acc2: Vec::new(),
+            linear_sources: Vec::new(),
+            threads: std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
             touched: Vec::new(),
             logw_scratch: Vec::new(),
             heap: IndexedMaxHeap::new(),
@@ -386,11 +420,14 @@ impl<'d, D: Direction> Search<'d, D> {
             .map(|&(id, amount)| amount + self.edge_scale[id as usize])
             .filter(|x| !x.is_nan())
             .fold(f64::NEG_INFINITY, f64::max);
-        if self.acc.len() < self.states.len() {
-            self.acc.resize(self.states.len(), 0.0);
+        let n = self.states.len();
+        if self.acc.len() < n {
+            self.acc.resize(n, 0.0);
         }
         let terminal = self.dir.target_is_terminal();
         let mut relaxed = 0u64;
+        let mut linear = std::mem::take(&mut self.linear_sources);
+        linear.clear();
         for &(id, amount) in batch.iter() {
             let i = id as usize;
             let lo = self.edge_start[i] as usize;
@@ -399,37 +436,91 @@ impl<'d, D: Direction> Search<'d, D> {
             let offset = amount + self.edge_scale[i] - top;
             if offset >= -LINEAR_SPAN {
                 // Linear accumulation: c * w stays above e^{-2 LINEAR_SPAN}.
-                let c = offset.exp();
-                for e in lo..hi {
-                    let t = self.e_target[e] as usize;
-                    if self.acc[t] == 0.0 {
-                        self.touched.push(t as u32);
-                    }
-                    self.acc[t] += c * self.e_w[e];
-                }
-            } else {
-                // Log-encoded weights, or a push far below the batch's scale (or -inf amount).
-                if amount == f64::NEG_INFINITY {
-                    continue;
-                }
+                linear.push((lo, hi, offset.exp()));
+            } else if amount > f64::NEG_INFINITY {
+                // Log-encoded weights, or a push far below the batch's scale.
                 for e in lo..hi {
                     let push = amount + self.log_weight(i, e);
                     self.deliver(self.e_target[e], push, terminal);
                 }
             }
         }
-        let mut touched = std::mem::take(&mut self.touched);
-        for &t in &touched {
-            let a = std::mem::replace(&mut self.acc[t as usize], 0.0);
-            if a > 0.0 {
-                self.deliver(t, top + a.ln(), terminal);
-            }
-        }
-        touched.clear();
-        self.touched = touched;
+        self.push_linear(&linear, relaxed, top, terminal);
+        self.linear_sources = linear;
         self.relaxations += relaxed;
         self.work_since_check += relaxed + batch.len() as u64;
         Ok(())
+    }
+
+    /// Accumulates the linear pushes of a batch (`(first edge, end edge, factor)` per source,
+    /// relative to `e^{top}`) and delivers the sums: densely (no touched list; two threads for
+    /// large batches) when the batch relaxes at least as many edges as there are states,
+    /// sparsely otherwise.
+    fn push_linear(
+        &mut self,
+        linear: &[(usize, usize, f64)],
+        relaxed: u64,
+        top: f64,
+        terminal: bool,
+    ) {
+        let n = self.states.len();
+        let mut acc = std::mem::take(&mut self.acc);
+        if relaxed as usize >= n {
+            // Dense batch (e.g. a sweep of a full graph): no touched list, and the sources split
+            // over two threads with one accumulator each when the batch is large.
+            let mut acc2 = std::mem::take(&mut self.acc2);
+            let parallel = relaxed >= PARALLEL_EDGES && self.threads > 1;
+            let (targets, weights) = (&self.e_target[..], &self.e_w[..]);
+            if parallel {
+                acc2.resize(n, 0.0);
+                let mut seen = 0u64;
+                let split = linear
+                    .iter()
+                    .position(|&(lo, hi, _)| {
+                        seen += (hi - lo) as u64;
+                        2 * seen >= relaxed
+                    })
+                    .map_or(linear.len(), |k| k + 1);
+                let (first, second) = linear.split_at(split);
+                std::thread::scope(|scope| {
+                    let acc2 = &mut acc2;
+                    scope.spawn(move || accumulate(second, targets, weights, acc2));
+                    accumulate(first, targets, weights, &mut acc);
+                });
+            } else {
+                accumulate(linear, targets, weights, &mut acc);
+            }
+            for t in 0..n {
+                let mut a = std::mem::replace(&mut acc[t], 0.0);
+                if parallel {
+                    a += std::mem::replace(&mut acc2[t], 0.0);
+                }
+                if a > 0.0 {
+                    self.deliver(t as u32, top + a.ln(), terminal);
+                }
+            }
+            self.acc2 = acc2;
+        } else {
+            let mut touched = std::mem::take(&mut self.touched);
+            for &(lo, hi, c) in linear {
+                for e in lo..hi {
+                    let t = self.e_target[e] as usize;
+                    if acc[t] == 0.0 {
+                        touched.push(t as u32);
+                    }
+                    acc[t] += c * self.e_w[e];
+                }
+            }
+            for &t in &touched {
+                let a = std::mem::replace(&mut acc[t as usize], 0.0);
+                if a > 0.0 {
+                    self.deliver(t, top + a.ln(), terminal);
+                }
+            }
+            touched.clear();
+            self.touched = touched;
+        }
+        self.acc = acc;
     }
 
     /// Whether no state is queued.
@@ -480,31 +571,169 @@ impl<'d, D: Direction> Search<'d, D> {
     pub fn round(&mut self, push_sweeps: usize, back_sweeps: usize) -> Result<()> {
         let terminal = self.dir.target_is_terminal();
         self.order_by_reached_mass();
-        for _ in 0..push_sweeps {
-            for k in 0..self.order.len() {
-                let i = self.order[k] as usize;
-                let amount = std::mem::replace(&mut self.resid[i], f64::NEG_INFINITY);
-                if amount == f64::NEG_INFINITY {
+        self.push_sweeps(push_sweeps, terminal)?;
+        self.refresh_bounds(back_sweeps);
+        Ok(())
+    }
+
+    /// `sweeps` Gauss–Seidel push sweeps over the expanded states in `order`, in linear space:
+    /// each state's masses are held relative to `sigma(s)`, the mass that had reached it when
+    /// the sweeps began, so a push costs one `exp` and a multiply-add instead of a
+    /// log-add-exp, and nothing over- or underflows (a target whose scale falls more than
+    /// 300 nats behind its inflow is re-anchored). Mass reaching unexpanded states raises their
+    /// priority once, at the end.
+    fn push_sweeps(&mut self, sweeps: usize, terminal: bool) -> Result<()> {
+        const REANCHOR: f64 = 300.0;
+        let n = self.states.len();
+        let mut sw = std::mem::take(&mut self.sweep_scratch);
+        sw.sigma.clear();
+        sw.sigma.extend(
+            self.settled
+                .iter()
+                .zip(&self.resid)
+                .map(|(&m, &r)| log_add_exp(m, r)),
+        );
+        sw.rho.clear();
+        sw.rho
+            .extend(self.resid.iter().zip(&sw.sigma).map(|(&r, &sg)| {
+                if r == f64::NEG_INFINITY {
+                    0.0
+                } else {
+                    (r - sg).exp()
+                }
+            }));
+        sw.pushed.clear();
+        sw.pushed.resize(n, 0.0);
+        sw.arrived.clear();
+        sw.arrived.resize(n, 0.0);
+        let mut outcome = Ok(());
+        'sweeps: for _ in 0..sweeps {
+            for &id in &self.order {
+                let i = id as usize;
+                let a = std::mem::replace(&mut sw.rho[i], 0.0);
+                if a == 0.0 {
                     continue;
                 }
-                if amount > self.cfg.divergence_log_mass {
-                    return Err(Error::Divergent {
-                        log_mass: amount,
+                let level = sw.sigma[i] + a.ln();
+                if level > self.cfg.divergence_log_mass {
+                    outcome = Err(Error::Divergent {
+                        log_mass: level,
                         state: format!("{:?}", self.states[i]),
                     });
+                    break 'sweeps;
                 }
-                self.settled[i] = log_add_exp(self.settled[i], amount);
+                sw.pushed[i] += a;
                 let lo = self.edge_start[i] as usize;
                 let hi = lo + self.edge_len[i] as usize;
+                let scale = self.edge_scale[i];
+                let base = sw.sigma[i] + if scale.is_nan() { 0.0 } else { scale };
                 for e in lo..hi {
-                    let push = amount + self.log_weight(i, e);
-                    self.deliver(self.e_target[e], push, terminal);
+                    let t = self.e_target[e] as usize;
+                    // Linear weights are <= 1, so only the scale gap can overflow; log-encoded
+                    // weights carry their own logarithm.
+                    let log_w = if scale.is_nan() { self.e_w[e] } else { 0.0 };
+                    if sw.sigma[t] == f64::NEG_INFINITY {
+                        // First mass ever to reach t: anchor its scale here.
+                        sw.sigma[t] = base + log_w;
+                    }
+                    let mut x = base - sw.sigma[t] + log_w;
+                    if x > REANCHOR {
+                        let k = (-x).exp();
+                        sw.sigma[t] += x;
+                        sw.rho[t] *= k;
+                        sw.pushed[t] *= k;
+                        sw.arrived[t] *= k;
+                        x = 0.0;
+                    }
+                    let v = if scale.is_nan() {
+                        a * x.exp()
+                    } else {
+                        a * x.exp() * self.e_w[e]
+                    };
+                    if self.target[t] {
+                        sw.arrived[t] += v;
+                        if terminal {
+                            continue;
+                        }
+                    }
+                    sw.rho[t] += v;
                 }
                 self.relaxations += (hi - lo) as u64;
             }
         }
-        self.refresh_bounds(back_sweeps);
-        Ok(())
+        for i in 0..n {
+            let sg = sw.sigma[i];
+            if sw.pushed[i] > 0.0 {
+                self.settled[i] = log_add_exp(self.settled[i], sg + sw.pushed[i].ln());
+            }
+            if sw.arrived[i] > 0.0 {
+                let inflow = sg + sw.arrived[i].ln();
+                self.arrived = log_add_exp(self.arrived, inflow);
+                if terminal {
+                    self.settled[i] = log_add_exp(self.settled[i], inflow);
+                }
+            }
+            let r = if sw.rho[i] > 0.0 {
+                sg + sw.rho[i].ln()
+            } else {
+                f64::NEG_INFINITY
+            };
+            let raised = r > self.resid[i];
+            self.resid[i] = r;
+            if raised && self.edge_start[i] == UNEXPANDED {
+                self.heap.push_or_increase(i as u32, r + self.log_gap[i]);
+            }
+        }
+        self.sweep_scratch = sw;
+        outcome
+    }
+
+    /// `(ln sum_t A(s,t) U(t), ln sum_t A(s,t) low(t))` over the edges `edges` of state `i`
+    /// (`U = e^{-h_hat}`, `1` at a terminal target). Linear-encoded rows take two passes — the
+    /// largest term, then one `exp` and multiply-add per edge — instead of a log-add-exp and a
+    /// logarithm per edge; terms more than ~700 nats below the largest are dropped, a relative
+    /// change below `e^{-400}`.
+    fn backed_up_row(&self, i: usize, edges: std::ops::Range<usize>, terminal: bool) -> (f64, f64) {
+        let up_of = |t: usize| {
+            if self.target[t] && terminal {
+                0.0
+            } else {
+                -self.h_hat[t]
+            }
+        };
+        let scale = self.edge_scale[i];
+        if scale.is_nan() {
+            let mut up = ioc_core::numerics::LogSumExp::new();
+            let mut low = ioc_core::numerics::LogSumExp::new();
+            for e in edges {
+                let t = self.e_target[e] as usize;
+                up.add(self.e_w[e] + up_of(t));
+                low.add(self.e_w[e] + self.h_low[t]);
+            }
+            return (up.value(), low.value());
+        }
+        let (mut mu, mut ml) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for e in edges.clone() {
+            let t = self.e_target[e] as usize;
+            mu = mu.max(up_of(t));
+            ml = ml.max(self.h_low[t]);
+        }
+        let finite = |m: f64| m > f64::NEG_INFINITY && m < f64::INFINITY;
+        let (mut su, mut sl) = (0.0, 0.0);
+        if finite(mu) || finite(ml) {
+            for e in edges {
+                let t = self.e_target[e] as usize;
+                let w = self.e_w[e];
+                if finite(mu) {
+                    su += w * (up_of(t) - mu).exp();
+                }
+                if finite(ml) {
+                    sl += w * (self.h_low[t] - ml).exp();
+                }
+            }
+        }
+        let combine = |m: f64, sum: f64| if finite(m) { scale + m + sum.ln() } else { m };
+        (combine(mu, su), combine(ml, sl))
     }
 
     /// Tightens both sides of the bound with `sweeps` Gauss–Seidel sweeps over the explored
@@ -527,26 +756,12 @@ impl<'d, D: Direction> Search<'d, D> {
                 } else {
                     f64::NEG_INFINITY
                 };
-                let mut up = ioc_core::numerics::LogSumExp::new();
-                let mut low = ioc_core::numerics::LogSumExp::new();
-                up.add(base);
-                low.add(base);
-                for e in lo..hi {
-                    let t = self.e_target[e] as usize;
-                    let w = self.log_weight(i, e);
-                    let up_t = if self.target[t] && terminal {
-                        0.0
-                    } else {
-                        -self.h_hat[t]
-                    };
-                    up.add(w + up_t);
-                    low.add(w + self.h_low[t]);
-                }
-                let backed_up = -up.value();
+                let (up, low) = self.backed_up_row(i, lo..hi, terminal);
+                let (up, low) = (log_add_exp(base, up), log_add_exp(base, low));
+                let backed_up = -up;
                 if backed_up > self.h_hat[i] {
                     self.h_hat[i] = backed_up;
                 }
-                let low = low.value();
                 if low > self.h_low[i] {
                     self.h_low[i] = low;
                 }
