@@ -18,8 +18,10 @@ const CLOCK_EVERY: u64 = 1024;
 /// warm-started, so a few per refresh suffice).
 const REFRESH_SWEEPS: usize = 4;
 
-/// Push sweeps per round of explore-and-sweep mode.
-const PUSH_SWEEPS: usize = 2;
+/// Push and bound sweeps per round of explore-and-sweep mode (measured on 300 x 300 and
+/// 1000 x 1000 grids: 4 + 2 beat 2 + 4, 2 + 2, 4 + 4 and 1 + 1).
+const PUSH_SWEEPS: usize = 4;
+const BACK_SWEEPS: usize = 2;
 
 /// A bound refresh (fixed-heuristic mode with refresh) or a round (sweep mode) is due once the
 /// work since the last one reaches this multiple of the explored transitions.
@@ -104,7 +106,7 @@ fn drive<D: Direction>(
     loop {
         if search.check_due(ROUND_RATIO) {
             if search.sweep_mode() {
-                search.round(PUSH_SWEEPS, REFRESH_SWEEPS)?;
+                search.round(PUSH_SWEEPS, BACK_SWEEPS)?;
             } else if search.refresh_due(REFRESH_RATIO) {
                 search.refresh_bounds(REFRESH_SWEEPS);
             }

@@ -20,6 +20,8 @@ use crate::error::{Error, Result};
 use crate::params::SoftStar;
 use crate::queue::IndexedMaxHeap;
 
+mod rounds;
+
 type FxMap<K, V> = HashMap<K, V, ioc_core::hash::FxBuild>;
 
 const UNEXPANDED: u64 = u64::MAX;
@@ -65,17 +67,6 @@ fn accumulate(sources: &[(usize, usize, f64)], targets: &[u32], weights: &[f64],
     }
 }
 
-/// Per-state buffers of the linear-space push sweeps (kept between rounds to avoid
-/// reallocating): scale, residual, mass pushed and mass arrived at a target, all relative to
-/// the scale.
-#[derive(Default)]
-struct SweepScratch {
-    sigma: Vec<f64>,
-    rho: Vec<f64>,
-    pushed: Vec<f64>,
-    arrived: Vec<f64>,
-}
-
 /// One run of SoftStar in one direction.
 pub(crate) struct Search<'d, D: Direction> {
     dir: &'d D,
@@ -101,7 +92,7 @@ pub(crate) struct Search<'d, D: Direction> {
     /// Expanded states: in expansion order, or (sweep mode) by reached mass, largest first.
     order: Vec<u32>,
     order_keys: Vec<(f64, u32)>,
-    sweep_scratch: SweepScratch,
+    round_scratch: rounds::RoundScratch,
     e_target: Vec<u32>,
     /// Edge weights: `A(s,t) e^{-scale(s)}` in linear space (so a push is one multiply-add),
     /// or `ln A(s,t)` for the rare states whose weights span more than [`LINEAR_SPAN`] nats.
@@ -164,7 +155,7 @@ impl<'d, D: Direction> Search<'d, D> {
             edge_len: Vec::new(),
             order: Vec::new(),
             order_keys: Vec::new(),
-            sweep_scratch: SweepScratch::default(),
+            round_scratch: rounds::RoundScratch::default(),
             e_target: Vec::new(),
             e_w: Vec::new(),
             edge_scale: Vec::new(),
@@ -569,123 +560,8 @@ impl<'d, D: Direction> Search<'d, D> {
     /// inside it are solved by sweeps rather than by re-popping states as mass returns around
     /// cycles, which on large grids costs hundreds of pops per state.
     pub fn round(&mut self, push_sweeps: usize, back_sweeps: usize) -> Result<()> {
-        let terminal = self.dir.target_is_terminal();
         self.order_by_reached_mass();
-        self.push_sweeps(push_sweeps, terminal)?;
-        self.refresh_bounds(back_sweeps);
-        Ok(())
-    }
-
-    /// `sweeps` Gauss–Seidel push sweeps over the expanded states in `order`, in linear space:
-    /// each state's masses are held relative to `sigma(s)`, the mass that had reached it when
-    /// the sweeps began, so a push costs one `exp` and a multiply-add instead of a
-    /// log-add-exp, and nothing over- or underflows (a target whose scale falls more than
-    /// 300 nats behind its inflow is re-anchored). Mass reaching unexpanded states raises their
-    /// priority once, at the end.
-    fn push_sweeps(&mut self, sweeps: usize, terminal: bool) -> Result<()> {
-        const REANCHOR: f64 = 300.0;
-        let n = self.states.len();
-        let mut sw = std::mem::take(&mut self.sweep_scratch);
-        sw.sigma.clear();
-        sw.sigma.extend(
-            self.settled
-                .iter()
-                .zip(&self.resid)
-                .map(|(&m, &r)| log_add_exp(m, r)),
-        );
-        sw.rho.clear();
-        sw.rho
-            .extend(self.resid.iter().zip(&sw.sigma).map(|(&r, &sg)| {
-                if r == f64::NEG_INFINITY {
-                    0.0
-                } else {
-                    (r - sg).exp()
-                }
-            }));
-        sw.pushed.clear();
-        sw.pushed.resize(n, 0.0);
-        sw.arrived.clear();
-        sw.arrived.resize(n, 0.0);
-        let mut outcome = Ok(());
-        'sweeps: for _ in 0..sweeps {
-            for &id in &self.order {
-                let i = id as usize;
-                let a = std::mem::replace(&mut sw.rho[i], 0.0);
-                if a == 0.0 {
-                    continue;
-                }
-                let level = sw.sigma[i] + a.ln();
-                if level > self.cfg.divergence_log_mass {
-                    outcome = Err(Error::Divergent {
-                        log_mass: level,
-                        state: format!("{:?}", self.states[i]),
-                    });
-                    break 'sweeps;
-                }
-                sw.pushed[i] += a;
-                let lo = self.edge_start[i] as usize;
-                let hi = lo + self.edge_len[i] as usize;
-                let scale = self.edge_scale[i];
-                let base = sw.sigma[i] + if scale.is_nan() { 0.0 } else { scale };
-                for e in lo..hi {
-                    let t = self.e_target[e] as usize;
-                    // Linear weights are <= 1, so only the scale gap can overflow; log-encoded
-                    // weights carry their own logarithm.
-                    let log_w = if scale.is_nan() { self.e_w[e] } else { 0.0 };
-                    if sw.sigma[t] == f64::NEG_INFINITY {
-                        // First mass ever to reach t: anchor its scale here.
-                        sw.sigma[t] = base + log_w;
-                    }
-                    let mut x = base - sw.sigma[t] + log_w;
-                    if x > REANCHOR {
-                        let k = (-x).exp();
-                        sw.sigma[t] += x;
-                        sw.rho[t] *= k;
-                        sw.pushed[t] *= k;
-                        sw.arrived[t] *= k;
-                        x = 0.0;
-                    }
-                    let v = if scale.is_nan() {
-                        a * x.exp()
-                    } else {
-                        a * x.exp() * self.e_w[e]
-                    };
-                    if self.target[t] {
-                        sw.arrived[t] += v;
-                        if terminal {
-                            continue;
-                        }
-                    }
-                    sw.rho[t] += v;
-                }
-                self.relaxations += (hi - lo) as u64;
-            }
-        }
-        for i in 0..n {
-            let sg = sw.sigma[i];
-            if sw.pushed[i] > 0.0 {
-                self.settled[i] = log_add_exp(self.settled[i], sg + sw.pushed[i].ln());
-            }
-            if sw.arrived[i] > 0.0 {
-                let inflow = sg + sw.arrived[i].ln();
-                self.arrived = log_add_exp(self.arrived, inflow);
-                if terminal {
-                    self.settled[i] = log_add_exp(self.settled[i], inflow);
-                }
-            }
-            let r = if sw.rho[i] > 0.0 {
-                sg + sw.rho[i].ln()
-            } else {
-                f64::NEG_INFINITY
-            };
-            let raised = r > self.resid[i];
-            self.resid[i] = r;
-            if raised && self.edge_start[i] == UNEXPANDED {
-                self.heap.push_or_increase(i as u32, r + self.log_gap[i]);
-            }
-        }
-        self.sweep_scratch = sw;
-        outcome
+        self.round_compact(push_sweeps, back_sweeps)
     }
 
     /// `(ln sum_t A(s,t) U(t), ln sum_t A(s,t) low(t))` over the edges `edges` of state `i`
@@ -767,6 +643,11 @@ impl<'d, D: Direction> Search<'d, D> {
                 }
             }
         }
+        self.refresh_priorities();
+    }
+
+    /// Recomputes every state's gap from `h_hat` and `h_low`, and the queue's priorities.
+    fn refresh_priorities(&mut self) {
         for (gap, (&h, &low)) in self
             .log_gap
             .iter_mut()

@@ -1,0 +1,267 @@
+//! Rounds of explore-and-sweep mode on a compact copy of the explored subgraph.
+//!
+//! A round visits every expanded state several times (push sweeps forward, bound sweeps
+//! backward). Visiting them through the search's own arrays — indexed by state id, with the
+//! sweep order a permutation of the ids — costs a cache miss per array per edge on large
+//! graphs (about 90 ns per edge on a 10^6-state grid). So each round first lays the explored
+//! subgraph out in sweep order: rows are the expanded states by decreasing reached mass,
+//! columns their successors' positions (frontier and target states after the rows), and every
+//! per-state quantity a sweep touches lives in a dense array indexed by position. Edge weights
+//! are read in place (each row's edges are contiguous). The layout costs one pass over the
+//! edges; the sweeps then read memory almost sequentially.
+
+use super::{Direction, Error, Result, Search, UNEXPANDED, log_add_exp};
+
+const NONE: u32 = u32::MAX;
+
+/// A target's scale is re-anchored when a push would exceed it by this many nats, so linear
+/// values stay far from overflow.
+const REANCHOR: f64 = 300.0;
+
+/// Buffers of one round, kept between rounds so a round allocates nothing once warm.
+#[derive(Default)]
+pub(super) struct RoundScratch {
+    /// State id -> position, or [`NONE`].
+    pos: Vec<u32>,
+    /// Position -> state id (rows first).
+    pos_id: Vec<u32>,
+    /// Per row: `(first edge, end edge, first column)`.
+    rows: Vec<(usize, usize, usize)>,
+    /// Column position of each edge of each row, row by row.
+    col: Vec<u32>,
+    /// Per position: whether a push there counts as arrival, and whether it ends the path.
+    target: Vec<bool>,
+    /// Per position: scale `ln(settled + residual)` at the start of the round; residual,
+    /// mass pushed and mass arrived, all relative to `e^{sigma}`.
+    sigma: Vec<f64>,
+    rho: Vec<f64>,
+    pushed: Vec<f64>,
+    arrived: Vec<f64>,
+    /// Per position: `ln U` (`-h_hat`, or `0` at a terminal target) and `ln low`.
+    up: Vec<f64>,
+    low: Vec<f64>,
+}
+
+impl<D: Direction> Search<'_, D> {
+    /// Lays the explored subgraph out in the current `order` (see the module docs).
+    fn lay_out(&mut self, sc: &mut RoundScratch) {
+        let n = self.states.len();
+        let terminal = self.dir.target_is_terminal();
+        sc.pos.clear();
+        sc.pos.resize(n, NONE);
+        sc.pos_id.clear();
+        for &id in &self.order {
+            sc.pos[id as usize] = sc.pos_id.len() as u32;
+            sc.pos_id.push(id);
+        }
+        sc.rows.clear();
+        sc.col.clear();
+        for &id in &self.order {
+            let i = id as usize;
+            let lo = self.edge_start[i] as usize;
+            let hi = lo + self.edge_len[i] as usize;
+            sc.rows.push((lo, hi, sc.col.len()));
+            for &t in &self.e_target[lo..hi] {
+                let t = t as usize;
+                if sc.pos[t] == NONE {
+                    sc.pos[t] = sc.pos_id.len() as u32;
+                    sc.pos_id.push(t as u32);
+                }
+                sc.col.push(sc.pos[t]);
+            }
+        }
+        let p = sc.pos_id.len();
+        for v in [&mut sc.sigma, &mut sc.rho, &mut sc.up, &mut sc.low] {
+            v.clear();
+        }
+        sc.target.clear();
+        for &id in &sc.pos_id {
+            let i = id as usize;
+            let sigma = log_add_exp(self.settled[i], self.resid[i]);
+            sc.sigma.push(sigma);
+            sc.rho.push(if self.resid[i] == f64::NEG_INFINITY {
+                0.0
+            } else {
+                (self.resid[i] - sigma).exp()
+            });
+            sc.target.push(self.target[i]);
+            sc.up.push(if self.target[i] && terminal {
+                0.0
+            } else {
+                -self.h_hat[i]
+            });
+            sc.low.push(self.h_low[i]);
+        }
+        sc.pushed.clear();
+        sc.pushed.resize(p, 0.0);
+        sc.arrived.clear();
+        sc.arrived.resize(p, 0.0);
+    }
+
+    /// One round: `push_sweeps` Gauss–Seidel push sweeps (linear space: a push is one `exp`
+    /// and a multiply-add) move the residual held by expanded states on, to targets and to the
+    /// frontier, then `back_sweeps` sweeps in reverse order tighten both ends of the bound
+    /// (as [`Search::refresh_bounds`]), then everything is written back and the queue
+    /// re-prioritised.
+    pub(super) fn round_compact(&mut self, push_sweeps: usize, back_sweeps: usize) -> Result<()> {
+        let mut sc = std::mem::take(&mut self.round_scratch);
+        self.lay_out(&mut sc);
+        let outcome = self.push_compact(&mut sc, push_sweeps);
+        if outcome.is_ok() {
+            self.back_compact(&mut sc, back_sweeps);
+        }
+        self.write_back(&sc);
+        self.round_scratch = sc;
+        self.relaxations_at_refresh = self.relaxations;
+        self.refresh_priorities();
+        outcome
+    }
+
+    fn push_compact(&mut self, sc: &mut RoundScratch, sweeps: usize) -> Result<()> {
+        let terminal = self.dir.target_is_terminal();
+        for _ in 0..sweeps {
+            for k in 0..sc.rows.len() {
+                let a = std::mem::replace(&mut sc.rho[k], 0.0);
+                if a == 0.0 {
+                    continue;
+                }
+                let level = sc.sigma[k] + a.ln();
+                if level > self.cfg.divergence_log_mass {
+                    return Err(Error::Divergent {
+                        log_mass: level,
+                        state: format!("{:?}", self.states[sc.pos_id[k] as usize]),
+                    });
+                }
+                sc.pushed[k] += a;
+                let (lo, hi, c0) = sc.rows[k];
+                let scale = self.edge_scale[sc.pos_id[k] as usize];
+                let log_encoded = scale.is_nan();
+                let base = sc.sigma[k] + if log_encoded { 0.0 } else { scale };
+                for (e, &q) in (lo..hi).zip(&sc.col[c0..c0 + (hi - lo)]) {
+                    let q = q as usize;
+                    // Linear weights are <= 1, so only the scale gap can overflow; log-encoded
+                    // weights carry their own logarithm.
+                    let log_w = if log_encoded { self.e_w[e] } else { 0.0 };
+                    if sc.sigma[q] == f64::NEG_INFINITY {
+                        // First mass ever to reach this state: anchor its scale here.
+                        sc.sigma[q] = base + log_w;
+                    }
+                    let mut x = base - sc.sigma[q] + log_w;
+                    if x > REANCHOR {
+                        let shrink = (-x).exp();
+                        sc.sigma[q] += x;
+                        sc.rho[q] *= shrink;
+                        sc.pushed[q] *= shrink;
+                        sc.arrived[q] *= shrink;
+                        x = 0.0;
+                    }
+                    let v = if log_encoded {
+                        a * x.exp()
+                    } else {
+                        a * x.exp() * self.e_w[e]
+                    };
+                    if sc.target[q] {
+                        sc.arrived[q] += v;
+                        if terminal {
+                            continue;
+                        }
+                    }
+                    sc.rho[q] += v;
+                }
+                self.relaxations += (hi - lo) as u64;
+            }
+        }
+        Ok(())
+    }
+
+    /// Backward sweeps over the rows in reverse order: `U(s) = [s target] + sum_t A U(t)` and
+    /// the same for `low`, kept only where they tighten (so `U` stays an upper bound on the
+    /// goal mass from `s` and `low` a lower one, whatever the number of sweeps).
+    fn back_compact(&mut self, sc: &mut RoundScratch, sweeps: usize) {
+        let finite = |m: f64| m > f64::NEG_INFINITY && m < f64::INFINITY;
+        for _ in 0..sweeps {
+            for k in (0..sc.rows.len()).rev() {
+                let (lo, hi, c0) = sc.rows[k];
+                let cols = &sc.col[c0..c0 + (hi - lo)];
+                let scale = self.edge_scale[sc.pos_id[k] as usize];
+                let (up, low) = if scale.is_nan() {
+                    let mut up = ioc_core::numerics::LogSumExp::new();
+                    let mut low = ioc_core::numerics::LogSumExp::new();
+                    for (e, &q) in (lo..hi).zip(cols) {
+                        up.add(self.e_w[e] + sc.up[q as usize]);
+                        low.add(self.e_w[e] + sc.low[q as usize]);
+                    }
+                    (up.value(), low.value())
+                } else {
+                    let (mut mu, mut ml) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+                    for &q in cols {
+                        mu = mu.max(sc.up[q as usize]);
+                        ml = ml.max(sc.low[q as usize]);
+                    }
+                    let (mut su, mut sl) = (0.0, 0.0);
+                    for (e, &q) in (lo..hi).zip(cols) {
+                        let w = self.e_w[e];
+                        if finite(mu) {
+                            su += w * (sc.up[q as usize] - mu).exp();
+                        }
+                        if finite(ml) {
+                            sl += w * (sc.low[q as usize] - ml).exp();
+                        }
+                    }
+                    // Terms ~700 nats below the row's largest are dropped: a relative change
+                    // below e^{-400}, since linear weights are >= e^{-300}.
+                    let combine =
+                        |m: f64, sum: f64| if finite(m) { scale + m + sum.ln() } else { m };
+                    (combine(mu, su), combine(ml, sl))
+                };
+                let base = if sc.target[k] { 0.0 } else { f64::NEG_INFINITY };
+                let (up, low) = (log_add_exp(base, up), log_add_exp(base, low));
+                if up < sc.up[k] {
+                    sc.up[k] = up;
+                }
+                if low > sc.low[k] {
+                    sc.low[k] = low;
+                }
+            }
+        }
+    }
+
+    /// Copies a round's masses and bounds back to the search's per-state arrays, raising the
+    /// priority of frontier states that received mass.
+    fn write_back(&mut self, sc: &RoundScratch) {
+        let terminal = self.dir.target_is_terminal();
+        let rows = sc.rows.len();
+        for (q, &id) in sc.pos_id.iter().enumerate() {
+            let i = id as usize;
+            let sigma = sc.sigma[q];
+            if sc.pushed[q] > 0.0 {
+                self.settled[i] = log_add_exp(self.settled[i], sigma + sc.pushed[q].ln());
+            }
+            if sc.arrived[q] > 0.0 {
+                let inflow = sigma + sc.arrived[q].ln();
+                self.arrived = log_add_exp(self.arrived, inflow);
+                if terminal {
+                    self.settled[i] = log_add_exp(self.settled[i], inflow);
+                }
+            }
+            let r = if sc.rho[q] > 0.0 {
+                sigma + sc.rho[q].ln()
+            } else {
+                f64::NEG_INFINITY
+            };
+            let raised = r > self.resid[i];
+            self.resid[i] = r;
+            if q < rows {
+                let backed_up = -sc.up[q];
+                if backed_up > self.h_hat[i] {
+                    self.h_hat[i] = backed_up;
+                }
+                if sc.low[q] > self.h_low[i] {
+                    self.h_low[i] = sc.low[q];
+                }
+            } else if raised && self.edge_start[i] == UNEXPANDED {
+                self.heap.push_or_increase(id, r + self.log_gap[i]);
+            }
+        }
+    }
+}
