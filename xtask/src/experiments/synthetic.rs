@@ -59,7 +59,9 @@ impl Plan {
             Self {
                 full_nodes: 20_000,
                 grid_side: 1_000,
-                time_cap: Duration::from_secs(120),
+                // Long enough for alpha = 0 on the grid to finish, so the alpha ratios are
+                // measured rather than bounded by the cap.
+                time_cap: Duration::from_secs(300),
             }
         }
     }
