@@ -70,7 +70,7 @@ fn edge_exponential(seed: u64, i: u32, j: u32) -> f64 {
 /// A random full cost matrix over `n` nodes: every node has an edge to every node (self-loops
 /// included) of cost `ln(n) + X_ij`, `X_ij ~ Exponential(1)`; the goal is terminal. See the
 /// [module docs](self) for the rationale.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FullGraph {
     /// Number of nodes; states are `0..n`.
     pub n: u32,
@@ -80,6 +80,8 @@ pub struct FullGraph {
     pub start: u32,
     /// Goal node (terminal), distinct from `start`.
     pub goal: u32,
+    /// `ln(n)`, computed once: it is added to every one of the `n^2` edge costs.
+    log_n: f64,
 }
 
 impl FullGraph {
@@ -95,6 +97,7 @@ impl FullGraph {
             seed,
             start,
             goal,
+            log_n: f64::from(n).ln(),
         }
     }
 
@@ -102,7 +105,7 @@ impl FullGraph {
     #[inline]
     #[must_use]
     pub fn shift(&self) -> f64 {
-        f64::from(self.n).ln()
+        self.log_n
     }
 
     /// Cost of the edge `i -> j` (reproducible, always `>= ln(n) > 0`).

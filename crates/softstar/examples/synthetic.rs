@@ -6,8 +6,8 @@
 //! ```
 //!
 //! Arguments: graph (`grid` or `full`), size, `alpha` (the heuristic is `alpha * h_soft`),
-//! optional batch width in nats (default [`softstar::DEFAULT_BATCH_WIDTH`]), optional `forward`
-//! (only the default engine, forward). Prints `ln Z`, the
+//! optional batch width in nats (default [`softstar::DEFAULT_BATCH_WIDTH`]), optional `sweep`
+//! or `fixed` (only that mode: explore-and-sweep or fixed heuristic, forward only). Prints `ln Z`, the
 //! bound, the true error and the work, forward and bidirectional, with and without bound refresh.
 //! `SOFTSTAR_TIME_LIMIT=<seconds>` caps each run.
 
@@ -22,7 +22,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let size: u32 = args.next().map_or(Ok(100), |a| a.parse())?;
     let alpha: f64 = args.next().map_or(Ok(0.0), |a| a.parse())?;
     let width: f64 = args.next().map_or(Ok(DEFAULT_BATCH_WIDTH), |a| a.parse())?;
-    let only_forward = args.next().is_some_and(|a| a == "forward");
+    // `sweep` / `fixed`: only that mode, forward.
+    let only = args.next();
     let options = ExactOptions {
         expected_features: false,
         ..ExactOptions::default()
@@ -31,12 +32,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "grid" => {
             let grid = GridGraph::new(size, size, 7);
             let solution = exact::sparse(&grid, &[1.0], &options)?;
-            compare(&grid, &solution, size * size, alpha, width, only_forward)
+            compare(&grid, &solution, size * size, alpha, width, only.as_deref())
         }
         "full" => {
             let full = FullGraph::new(size, 7);
             let solution = exact::dense(&full, &[1.0], &options)?;
-            compare(&full, &solution, size, alpha, width, only_forward)
+            compare(&full, &solution, size, alpha, width, only.as_deref())
         }
         other => Err(format!("unknown graph {other:?}: use grid or full").into()),
     }
@@ -48,7 +49,7 @@ fn compare<G>(
     nodes: u32,
     alpha: f64,
     width: f64,
-    only_forward: bool,
+    only: Option<&str>,
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     G: Model<State = u32> + ioc_core::Predecessors + ioc_core::CostFromStartBound + Sync,
@@ -66,11 +67,12 @@ where
     let limit = std::env::var("SOFTSTAR_TIME_LIMIT")
         .ok()
         .and_then(|v| v.parse::<f64>().ok());
-    let modes: &[bool] = if only_forward {
-        &[true]
-    } else {
-        &[false, true]
+    let modes: &[bool] = match only {
+        Some("sweep") => &[true],
+        Some("fixed") => &[false],
+        _ => &[false, true],
     };
+    let only_forward = only.is_some();
     for &refine in modes {
         let mut params = SoftStarParams::new(1e-3);
         params.time_limit = limit.map(std::time::Duration::from_secs_f64);

@@ -13,10 +13,12 @@ pub const DEFAULT_BATCH_WIDTH: f64 = 6.907_755_278_982_137;
 pub struct SoftStarParams {
     /// Tolerance `eps` in nats: stop once `ln Z` is known to within `eps` (Theorem 3).
     pub epsilon: f64,
-    /// Periodically tighten both ends of the bound from the explored subgraph: soft Bellman
-    /// backups of the heuristic (which stay admissible) and a lower bound on each queued
-    /// state's goal mass (see `docs/softstar.md`). Off reproduces the thesis's fixed-heuristic
-    /// search, whose estimate grows only as mass reaches the goal.
+    /// Tighten both ends of the bound from the explored subgraph: soft Bellman backups of the
+    /// heuristic (which stay admissible) and a lower bound on each state's goal mass. On (the
+    /// default, without a beam) this is the *explore-and-sweep* mode: each state is expanded
+    /// once, and the values inside the explored set are solved by sweeps in rounds (see
+    /// `docs/softstar.md`). Off reproduces the thesis's fixed-heuristic search, which re-pops
+    /// states as mass returns and whose estimate grows only as mass reaches the goal.
     pub refine_heuristic: bool,
     /// Use the graph's admissible heuristic; `false` gives the unguided search (`h_hat = 0`,
     /// "Dijkstra-like"), whose bound is valid when every state's goal mass is at most 1.

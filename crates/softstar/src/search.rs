@@ -20,6 +20,7 @@ use crate::error::{Error, Result};
 use crate::params::SoftStar;
 use crate::queue::IndexedMaxHeap;
 
+mod expand;
 mod rounds;
 
 type FxMap<K, V> = HashMap<K, V, ioc_core::hash::FxBuild>;
@@ -93,6 +94,9 @@ pub(crate) struct Search<'d, D: Direction> {
     order: Vec<u32>,
     order_keys: Vec<(f64, u32)>,
     round_scratch: rounds::RoundScratch,
+    /// Batch states to expand, and the two workers' buffers for expanding them in parallel.
+    fresh: Vec<u32>,
+    generated: [expand::Generated<D::State>; 2],
     e_target: Vec<u32>,
     /// Edge weights: `A(s,t) e^{-scale(s)}` in linear space (so a push is one multiply-add),
     /// or `ln A(s,t)` for the rare states whose weights span more than [`LINEAR_SPAN`] nats.
@@ -156,6 +160,8 @@ impl<'d, D: Direction> Search<'d, D> {
             order: Vec::new(),
             order_keys: Vec::new(),
             round_scratch: rounds::RoundScratch::default(),
+            fresh: Vec::new(),
+            generated: Default::default(),
             e_target: Vec::new(),
             e_w: Vec::new(),
             edge_scale: Vec::new(),
@@ -401,10 +407,18 @@ impl<'d, D: Direction> Search<'d, D> {
             self.settled[i] = log_add_exp(self.settled[i], amount);
             entry.1 = amount;
             self.pops += 1;
-            if self.edge_start[i] == UNEXPANDED {
-                self.expand(entry.0)?;
-            }
         }
+        let mut fresh = std::mem::take(&mut self.fresh);
+        fresh.clear();
+        fresh.extend(
+            batch
+                .iter()
+                .map(|&(id, _)| id)
+                .filter(|&id| self.edge_start[id as usize] == UNEXPANDED),
+        );
+        let expanded = self.expand_all(&fresh);
+        self.fresh = fresh;
+        expanded?;
         // The batch's common scale: its largest push (amount + scale of the source's weights).
         let top = batch
             .iter()

@@ -265,3 +265,40 @@ fn bad_parameters_and_theta_are_typed_errors() {
         Err(Error::NonFinite { .. })
     ));
 }
+
+/// A dense graph large enough for the engine's parallel paths (two-thread expansion of a batch,
+/// two-thread dense accumulation): both modes, forward and bidirectional, still match exact
+/// inference, expected features included.
+#[test]
+fn dense_graph_parallel_paths_match_exact() {
+    let graph = ioc_core::synthetic::FullGraph::new(1100, 3);
+    let theta = [1.0];
+    let exact = exact::dense(
+        &graph,
+        &theta,
+        &ExactOptions {
+            expected_features: true,
+            ..ExactOptions::default()
+        },
+    )
+    .unwrap();
+    let mut sweeping = SoftStarParams::new(1e-9);
+    sweeping.guided = false; // h_hat = 0 is admissible here: every row sums to at most 1
+    let mut fixed = sweeping.clone();
+    fixed.refine_heuristic = false;
+    for settings in [sweeping, fixed] {
+        let engine = settings.validate().unwrap();
+        for out in [
+            engine.run(&graph, &theta).unwrap(),
+            engine.run_bidirectional(&graph, &theta).unwrap(),
+        ] {
+            assert!(out.converged);
+            assert!((out.log_partition - exact.log_partition).abs() <= 1e-6);
+            let (got, want) = (
+                out.expected_features.unwrap()[0],
+                exact.expected_features.as_ref().unwrap()[0],
+            );
+            assert!((got - want).abs() <= 1e-6 * want.abs(), "{got} vs {want}");
+        }
+    }
+}
