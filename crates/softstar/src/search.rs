@@ -719,9 +719,10 @@ impl<'d, D: Direction> Search<'d, D> {
         } else {
             self.heap.iter().for_each(|(_, id)| add(id as usize));
         }
-        self.interior_dominates = self.sweep_mode && interior.value() > frontier.value();
+        let (interior_width, frontier_width) = (interior.value(), frontier.value());
         self.log_r = upper.value();
         self.log_low = low.value();
+        self.interior_dominates = self.sweep_mode && interior_width > frontier_width;
         let status = self.status();
         if self.pops >= self.last_trace_pops + self.trace_every || status.exhausted {
             self.record_trace(&status);
