@@ -2,8 +2,10 @@
 //!
 //! - `queue/*`: the engine's indexed heap against the `priority-queue` crate on SoftStar's
 //!   access pattern (many priority increases per pop).
-//! - `grid/*`: SoftStar on a 100 x 100 random-cost grid, unguided and with `alpha * h_soft`.
-//! - `full/*`: SoftStar on a 500-node random full cost matrix.
+//! - `grid/*`: SoftStar on a 100 x 100 random-cost grid with `alpha * h_soft`, in the default
+//!   explore-and-sweep mode and the fixed-heuristic mode.
+//! - `full/*`: SoftStar on a 2,000-node random full cost matrix: fixed-heuristic mode batched and
+//!   one pop at a time, and explore-and-sweep mode.
 //! - `exact/*`: the exact solvers the engines are checked against, on the same graphs.
 //!
 //! Every group is measured in one run, so ratios between its members are meaningful.
@@ -92,7 +94,9 @@ fn bench_grid(c: &mut Criterion) {
     }
     let mut params = SoftStarParams::new(1e-3);
     params.expected_features = false;
-    let engine = params.validate().expect("valid");
+    let engine = params.clone().validate().expect("valid");
+    params.refine_heuristic = false;
+    let fixed = params.validate().expect("valid");
     let mut group = c.benchmark_group("grid");
     group.sample_size(10);
     for alpha in [0.0, 0.75, 1.0] {
@@ -102,6 +106,9 @@ fn bench_grid(c: &mut Criterion) {
         };
         group.bench_function(format!("softstar_alpha_{alpha}"), |b| {
             b.iter(|| engine.run(&guided, &theta).expect("runs"));
+        });
+        group.bench_function(format!("fixed_heuristic_alpha_{alpha}"), |b| {
+            b.iter(|| fixed.run(&guided, &theta).expect("runs"));
         });
     }
     let guided = Guided {
@@ -118,16 +125,22 @@ fn bench_grid(c: &mut Criterion) {
 }
 
 fn bench_full(c: &mut Criterion) {
-    let full = FullGraph::new(500, 3);
+    let full = FullGraph::new(2000, 3);
     let theta = [1.0];
     let exact = exact::dense(&full, &theta, &ExactOptions::default()).expect("full graph solves");
-    let mut h = vec![f64::INFINITY; 500];
+    let mut h = vec![f64::INFINITY; 2000];
     for (i, s) in exact.states.iter().enumerate() {
         h[*s as usize] = exact.h_soft[i];
     }
+    // The fixed-heuristic mode (what the synthetic experiment uses on full graphs), one pop at
+    // a time (Algorithm 4 as printed) and batched, and the default explore-and-sweep mode.
     let mut params = SoftStarParams::new(1e-3);
     params.expected_features = false;
-    let engine = params.validate().expect("valid");
+    let sweep = params.clone().validate().expect("valid");
+    params.refine_heuristic = false;
+    let fixed = params.clone().validate().expect("valid");
+    params.batch_width = 0.0;
+    let one_by_one = params.validate().expect("valid");
     let mut group = c.benchmark_group("full");
     group.sample_size(10);
     for alpha in [0.0, 0.75] {
@@ -135,8 +148,14 @@ fn bench_full(c: &mut Criterion) {
             graph: &full,
             heuristic: |s: &u32| alpha * h[*s as usize],
         };
+        group.bench_function(format!("fixed_heuristic_alpha_{alpha}"), |b| {
+            b.iter(|| fixed.run(&guided, &theta).expect("runs"));
+        });
+        group.bench_function(format!("fixed_one_pop_at_a_time_alpha_{alpha}"), |b| {
+            b.iter(|| one_by_one.run(&guided, &theta).expect("runs"));
+        });
         group.bench_function(format!("softstar_alpha_{alpha}"), |b| {
-            b.iter(|| engine.run(&guided, &theta).expect("runs"));
+            b.iter(|| sweep.run(&guided, &theta).expect("runs"));
         });
     }
     group.bench_function("exact_dense", |b| {
