@@ -156,7 +156,7 @@ impl SoftVi {
     /// Time-invariant soft value iteration to convergence, then the forward pass.
     ///
     /// Values start at `+inf` (no path known) and decrease monotonically to the fixed point
-    /// by Gauss–Seidel sweeps; iteration stops when the largest change of a sweep times
+    /// by Gauss–Seidel sweeps in alternating directions; iteration stops when the largest change of a sweep times
     /// `r / (1 - r)` (`r` the observed contraction) is below `tolerance`. The forward pass
     /// pushes the start distribution through the soft-optimal policy by sweeps until the mass
     /// still in transit is below `tolerance` of the total.
@@ -186,7 +186,12 @@ impl SoftVi {
             }
             sweeps += 1;
             let mut change: f64 = 0.0;
-            for s in 0..n {
+            // Alternate the sweep direction (symmetric Gauss–Seidel): values flow backwards
+            // from the goals, so whichever numbering a model has, every other sweep carries
+            // them along it.
+            let reverse = sweeps % 2 == 1;
+            for k in 0..n {
+                let s = if reverse { n - 1 - k } else { k };
                 if mdp.is_goal(s) {
                     continue;
                 }
@@ -256,7 +261,10 @@ impl SoftVi {
         let mut visits = vec![0.0; n];
         let mut action_visits = vec![0.0; mdp.num_actions()];
         for sweep in 1..=self.params.max_sweeps {
-            for s in 0..n {
+            // Alternating directions, as for the values.
+            let reverse = sweep % 2 == 0;
+            for k in 0..n {
+                let s = if reverse { n - 1 - k } else { k };
                 let r = std::mem::replace(&mut residual[s], 0.0);
                 if r == 0.0 {
                     continue;
