@@ -56,6 +56,45 @@ impl Status {
     }
 }
 
+/// `(ln sum_e A_e U_e, ln sum_e A_e low_e)` over one state's edges, given per edge its encoded
+/// weight (linear relative to `e^{scale}`, or a logarithm when `scale` is `NaN`) and the
+/// successor's `ln U` and `ln low`. Linear rows take two passes — the largest term, then one
+/// `exp` and multiply-add per edge; terms ~700 nats below the largest are dropped, a relative
+/// change below `e^{-400}` since linear weights are `>= e^{-300}`.
+fn row_backup<I>(scale: f64, edges: I) -> (f64, f64)
+where
+    I: Iterator<Item = (f64, f64, f64)> + Clone,
+{
+    if scale.is_nan() {
+        let mut up = ioc_core::numerics::LogSumExp::new();
+        let mut low = ioc_core::numerics::LogSumExp::new();
+        for (log_w, u, l) in edges {
+            up.add(log_w + u);
+            low.add(log_w + l);
+        }
+        return (up.value(), low.value());
+    }
+    let (mut mu, mut ml) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for (_, u, l) in edges.clone() {
+        mu = mu.max(u);
+        ml = ml.max(l);
+    }
+    let finite = |m: f64| m > f64::NEG_INFINITY && m < f64::INFINITY;
+    let (mut su, mut sl) = (0.0, 0.0);
+    if finite(mu) || finite(ml) {
+        for (w, u, l) in edges {
+            if finite(mu) {
+                su += w * (u - mu).exp();
+            }
+            if finite(ml) {
+                sl += w * (l - ml).exp();
+            }
+        }
+    }
+    let combine = |m: f64, sum: f64| if finite(m) { scale + m + sum.ln() } else { m };
+    (combine(mu, su), combine(ml, sl))
+}
+
 /// Edges in a dense batch above which its pushes are split over two threads.
 const PARALLEL_EDGES: u64 = 1 << 20;
 
@@ -115,7 +154,6 @@ pub(crate) struct Search<'d, D: Direction> {
     /// Threads a large dense batch may use.
     threads: usize,
     touched: Vec<u32>,
-    logw_scratch: Vec<f64>,
     heap: IndexedMaxHeap,
     /// `ln` of the mass that has reached a target.
     arrived: f64,
@@ -132,7 +170,6 @@ pub(crate) struct Search<'d, D: Direction> {
     /// Sweep mode: whether, at the last check, residual held by expanded states accounted for
     /// more of the bound's width than the frontier did (then rounds, not expansions, narrow it).
     interior_dominates: bool,
-    scratch: Vec<Transition<D::State>>,
     removed: Vec<(f64, u32)>,
     pub trace: Vec<TracePoint>,
     trace_every: u64,
@@ -172,7 +209,6 @@ impl<'d, D: Direction> Search<'d, D> {
             linear_sources: Vec::new(),
             threads: std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
             touched: Vec::new(),
-            logw_scratch: Vec::new(),
             heap: IndexedMaxHeap::new(),
             arrived: f64::NEG_INFINITY,
             log_r: f64::NEG_INFINITY,
@@ -183,7 +219,6 @@ impl<'d, D: Direction> Search<'d, D> {
             pruned: false,
             sweep_mode: cfg.refine_heuristic && cfg.beam_width.is_none(),
             interior_dominates: false,
-            scratch: Vec::new(),
             removed: Vec::new(),
             trace: Vec::new(),
             trace_every: cfg.trace_every,
@@ -256,72 +291,6 @@ impl<'d, D: Direction> Search<'d, D> {
         } else {
             ioc_core::numerics::log_sub_exp(up, h_low)
         }
-    }
-
-    fn expand(&mut self, id: u32) -> Result<()> {
-        let s = self.states[id as usize];
-        let mut scratch = std::mem::take(&mut self.scratch);
-        scratch.clear();
-        self.dir.neighbours(&s, &mut scratch);
-        let start = self.e_target.len() as u64;
-        let outcome = self.store_edges(id, &s, &scratch);
-        self.scratch = scratch;
-        outcome?;
-        self.edge_start[id as usize] = start;
-        self.edge_len[id as usize] = (self.e_target.len() as u64 - start) as u32;
-        self.order.push(id);
-        self.expanded += 1;
-        Ok(())
-    }
-
-    fn store_edges(
-        &mut self,
-        id: u32,
-        s: &D::State,
-        transitions: &[Transition<D::State>],
-    ) -> Result<()> {
-        let keep_actions = self.cfg.expected_features;
-        let mut logw_all = std::mem::take(&mut self.logw_scratch);
-        logw_all.clear();
-        for tr in transitions {
-            let cost = self.dir.cost(s, tr);
-            let logw = tr.log_prob - cost;
-            if logw.is_nan() || logw == f64::INFINITY {
-                self.logw_scratch = logw_all;
-                return Err(Error::NonFinite {
-                    what: format!(
-                        "transition {s:?} -> {:?} (action {}) has cost {cost}",
-                        tr.next, tr.action
-                    ),
-                });
-            }
-            logw_all.push(logw);
-        }
-        let scale = logw_all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let lowest = logw_all.iter().copied().fold(f64::INFINITY, f64::min);
-        let linear = scale > f64::NEG_INFINITY && scale - lowest <= LINEAR_SPAN;
-        self.edge_scale[id as usize] = if linear { scale } else { f64::NAN };
-        let mut outcome = Ok(());
-        for (tr, &logw) in transitions.iter().zip(&logw_all) {
-            if logw == f64::NEG_INFINITY {
-                continue;
-            }
-            let t = match self.intern(tr.next) {
-                Ok(t) => t,
-                Err(e) => {
-                    outcome = Err(e);
-                    break;
-                }
-            };
-            self.e_target.push(t);
-            self.e_w
-                .push(if linear { (logw - scale).exp() } else { logw });
-            if keep_actions {
-                self.e_action.push(tr.action);
-            }
-        }
-        self.logw_scratch = logw_all;
-        outcome
     }
 
     /// `ln A` of edge `e`, which leaves state `i`.
@@ -579,10 +548,7 @@ impl<'d, D: Direction> Search<'d, D> {
     }
 
     /// `(ln sum_t A(s,t) U(t), ln sum_t A(s,t) low(t))` over the edges `edges` of state `i`
-    /// (`U = e^{-h_hat}`, `1` at a terminal target). Linear-encoded rows take two passes — the
-    /// largest term, then one `exp` and multiply-add per edge — instead of a log-add-exp and a
-    /// logarithm per edge; terms more than ~700 nats below the largest are dropped, a relative
-    /// change below `e^{-400}`.
+    /// (`U = e^{-h_hat}`, `1` at a terminal target); see [`row_backup`].
     fn backed_up_row(&self, i: usize, edges: std::ops::Range<usize>, terminal: bool) -> (f64, f64) {
         let up_of = |t: usize| {
             if self.target[t] && terminal {
@@ -591,39 +557,13 @@ impl<'d, D: Direction> Search<'d, D> {
                 -self.h_hat[t]
             }
         };
-        let scale = self.edge_scale[i];
-        if scale.is_nan() {
-            let mut up = ioc_core::numerics::LogSumExp::new();
-            let mut low = ioc_core::numerics::LogSumExp::new();
-            for e in edges {
+        row_backup(
+            self.edge_scale[i],
+            edges.map(|e| {
                 let t = self.e_target[e] as usize;
-                up.add(self.e_w[e] + up_of(t));
-                low.add(self.e_w[e] + self.h_low[t]);
-            }
-            return (up.value(), low.value());
-        }
-        let (mut mu, mut ml) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-        for e in edges.clone() {
-            let t = self.e_target[e] as usize;
-            mu = mu.max(up_of(t));
-            ml = ml.max(self.h_low[t]);
-        }
-        let finite = |m: f64| m > f64::NEG_INFINITY && m < f64::INFINITY;
-        let (mut su, mut sl) = (0.0, 0.0);
-        if finite(mu) || finite(ml) {
-            for e in edges {
-                let t = self.e_target[e] as usize;
-                let w = self.e_w[e];
-                if finite(mu) {
-                    su += w * (up_of(t) - mu).exp();
-                }
-                if finite(ml) {
-                    sl += w * (self.h_low[t] - ml).exp();
-                }
-            }
-        }
-        let combine = |m: f64, sum: f64| if finite(m) { scale + m + sum.ln() } else { m };
-        (combine(mu, su), combine(ml, sl))
+                (self.e_w[e], up_of(t), self.h_low[t])
+            }),
+        )
     }
 
     /// Tightens both sides of the bound with `sweeps` Gauss–Seidel sweeps over the explored

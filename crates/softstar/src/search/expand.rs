@@ -5,7 +5,8 @@
 //! and successor ids must be computed. Worker threads generate chunks of states in parallel —
 //! successors, costs, known successor ids (read-only lookups) and encoded weights — and the
 //! search thread then appends them in order, interning only successors never seen before. The
-//! result is identical to expanding the states one by one.
+//! result is identical to expanding the states one by one (which uses the same code on one
+//! thread).
 
 use ioc_core::Transition;
 
@@ -110,6 +111,20 @@ impl<S: Copy + Eq + std::hash::Hash + std::fmt::Debug> Generated<S> {
 }
 
 impl<D: Direction> Search<'_, D> {
+    /// Expands state `id`: generates its successors and their weights and appends them to
+    /// the edge store (the one-state case of [`Search::expand_all`], on this thread).
+    pub(super) fn expand(&mut self, id: u32) -> Result<()> {
+        let mut halves = std::mem::take(&mut self.generated);
+        let generated = &mut halves[0];
+        generated.states.clear();
+        generated.states.push(self.states[id as usize]);
+        let outcome = generated
+            .generate(self.dir, &self.index)
+            .and_then(|()| self.append(&[id], generated));
+        self.generated = halves;
+        outcome
+    }
+
     /// Expands the states `ids` (none of them expanded yet), in order; the same as calling
     /// `expand` on each, but generated on two threads when there is enough work.
     pub(super) fn expand_all(&mut self, ids: &[u32]) -> Result<()> {

@@ -10,7 +10,7 @@
 //! are read in place (each row's edges are contiguous). The layout costs one pass over the
 //! edges; the sweeps then read memory almost sequentially.
 
-use super::{Direction, Error, Result, Search, UNEXPANDED, log_add_exp};
+use super::{Direction, Error, Result, Search, UNEXPANDED, log_add_exp, row_backup};
 
 const NONE: u32 = u32::MAX;
 
@@ -178,42 +178,16 @@ impl<D: Direction> Search<'_, D> {
     /// the same for `low`, kept only where they tighten (so `U` stays an upper bound on the
     /// goal mass from `s` and `low` a lower one, whatever the number of sweeps).
     fn back_compact(&mut self, sc: &mut RoundScratch, sweeps: usize) {
-        let finite = |m: f64| m > f64::NEG_INFINITY && m < f64::INFINITY;
         for _ in 0..sweeps {
             for k in (0..sc.rows.len()).rev() {
                 let (lo, hi, c0) = sc.rows[k];
                 let cols = &sc.col[c0..c0 + (hi - lo)];
-                let scale = self.edge_scale[sc.pos_id[k] as usize];
-                let (up, low) = if scale.is_nan() {
-                    let mut up = ioc_core::numerics::LogSumExp::new();
-                    let mut low = ioc_core::numerics::LogSumExp::new();
-                    for (e, &q) in (lo..hi).zip(cols) {
-                        up.add(self.e_w[e] + sc.up[q as usize]);
-                        low.add(self.e_w[e] + sc.low[q as usize]);
-                    }
-                    (up.value(), low.value())
-                } else {
-                    let (mut mu, mut ml) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-                    for &q in cols {
-                        mu = mu.max(sc.up[q as usize]);
-                        ml = ml.max(sc.low[q as usize]);
-                    }
-                    let (mut su, mut sl) = (0.0, 0.0);
-                    for (e, &q) in (lo..hi).zip(cols) {
-                        let w = self.e_w[e];
-                        if finite(mu) {
-                            su += w * (sc.up[q as usize] - mu).exp();
-                        }
-                        if finite(ml) {
-                            sl += w * (sc.low[q as usize] - ml).exp();
-                        }
-                    }
-                    // Terms ~700 nats below the row's largest are dropped: a relative change
-                    // below e^{-400}, since linear weights are >= e^{-300}.
-                    let combine =
-                        |m: f64, sum: f64| if finite(m) { scale + m + sum.ln() } else { m };
-                    (combine(mu, su), combine(ml, sl))
-                };
+                let (up, low) = row_backup(
+                    self.edge_scale[sc.pos_id[k] as usize],
+                    (lo..hi)
+                        .zip(cols)
+                        .map(|(e, &q)| (self.e_w[e], sc.up[q as usize], sc.low[q as usize])),
+                );
                 let base = if sc.target[k] { 0.0 } else { f64::NEG_INFINITY };
                 let (up, low) = (log_add_exp(base, up), log_add_exp(base, low));
                 if up < sc.up[k] {
