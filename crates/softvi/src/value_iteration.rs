@@ -156,7 +156,8 @@ impl SoftVi {
     /// Time-invariant soft value iteration to convergence, then the forward pass.
     ///
     /// Values start at `+inf` (no path known) and decrease monotonically to the fixed point
-    /// by Gauss–Seidel sweeps in alternating directions; iteration stops when the largest change of a sweep times
+    /// by Gauss–Seidel sweeps ordered by distance to the nearest goal, in alternating
+    /// directions; iteration stops when the largest change of a sweep times
     /// `r / (1 - r)` (`r` the observed contraction) is below `tolerance`. The forward pass
     /// pushes the start distribution through the soft-optimal policy by sweeps until the mass
     /// still in transit is below `tolerance` of the total.
@@ -175,6 +176,7 @@ impl SoftVi {
             .map(|s| if mdp.is_goal(s) { 0.0 } else { f64::INFINITY })
             .collect();
         let mut q = vec![f64::INFINITY; mdp.num_actions()];
+        let order = goal_distance_order(mdp);
         let mut previous = f64::INFINITY;
         let mut sweeps = 0;
         loop {
@@ -186,12 +188,12 @@ impl SoftVi {
             }
             sweeps += 1;
             let mut change: f64 = 0.0;
-            // Alternate the sweep direction (symmetric Gauss–Seidel): values flow backwards
-            // from the goals, so whichever numbering a model has, every other sweep carries
-            // them along it.
-            let reverse = sweeps % 2 == 1;
+            // Values flow backwards from the goals: odd sweeps visit states nearest a goal
+            // first, even sweeps the reverse (symmetric Gauss–Seidel), so values travel along
+            // near-optimal paths in one sweep whichever way they run.
+            let reverse = sweeps % 2 == 0;
             for k in 0..n {
-                let s = if reverse { n - 1 - k } else { k };
+                let s = order[if reverse { n - 1 - k } else { k }] as usize;
                 if mdp.is_goal(s) {
                     continue;
                 }
@@ -232,7 +234,8 @@ impl SoftVi {
             }
         }
         let log_partition = start_log_partition(mdp, |s| values[s], "")?;
-        let (visitation, action_visitation, visit_sweeps) = self.forward(mdp, &values, &q)?;
+        let (visitation, action_visitation, visit_sweeps) =
+            self.forward(mdp, &values, &q, &order)?;
         let expected_features = feature_expectations(mdp, &action_visitation);
         Ok(SoftValues {
             values,
@@ -252,6 +255,7 @@ impl SoftVi {
         mdp: &TabularMdp,
         values: &[f64],
         q: &[f64],
+        order: &[u32],
     ) -> Result<(Vec<f64>, Vec<f64>, usize)> {
         let n = mdp.num_states();
         let mut residual = vec![0.0; n];
@@ -261,10 +265,10 @@ impl SoftVi {
         let mut visits = vec![0.0; n];
         let mut action_visits = vec![0.0; mdp.num_actions()];
         for sweep in 1..=self.params.max_sweeps {
-            // Alternating directions, as for the values.
-            let reverse = sweep % 2 == 0;
+            // Mass flows towards the goals: odd sweeps visit states farthest from a goal first.
+            let reverse = sweep % 2 == 1;
             for k in 0..n {
-                let s = if reverse { n - 1 - k } else { k };
+                let s = order[if reverse { n - 1 - k } else { k }] as usize;
                 let r = std::mem::replace(&mut residual[s], 0.0);
                 if r == 0.0 {
                     continue;
@@ -387,6 +391,52 @@ impl SoftVi {
             seconds: started.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// States by increasing number of steps to the nearest goal (breadth-first over reversed
+/// transitions; goals first, states that cannot reach a goal last). O(transitions).
+fn goal_distance_order(mdp: &TabularMdp) -> Vec<u32> {
+    let n = mdp.num_states();
+    // Reverse adjacency in compressed rows: predecessors of each state.
+    let mut start = vec![0usize; n + 1];
+    for s in 0..n {
+        for a in mdp.actions(s) {
+            for (t, _) in mdp.outcomes(a) {
+                start[t + 1] += 1;
+            }
+        }
+    }
+    for t in 0..n {
+        start[t + 1] += start[t];
+    }
+    let mut fill = start.clone();
+    let mut pred = vec![0u32; start[n]];
+    for s in 0..n {
+        for a in mdp.actions(s) {
+            for (t, _) in mdp.outcomes(a) {
+                pred[fill[t]] = s as u32;
+                fill[t] += 1;
+            }
+        }
+    }
+    let mut seen = vec![false; n];
+    let mut order: Vec<u32> = (0..n as u32).filter(|&s| mdp.is_goal(s as usize)).collect();
+    for &g in &order {
+        seen[g as usize] = true;
+    }
+    let mut head = 0;
+    while head < order.len() {
+        let t = order[head] as usize;
+        head += 1;
+        for &s in &pred[start[t]..start[t + 1]] {
+            if !seen[s as usize] {
+                seen[s as usize] = true;
+                order.push(s);
+            }
+        }
+    }
+    order.extend((0..n as u32).filter(|&s| !seen[s as usize]));
+    order
 }
 
 fn feature_expectations(mdp: &TabularMdp, action_visitation: &[f64]) -> Vec<f64> {
