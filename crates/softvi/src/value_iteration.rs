@@ -367,6 +367,9 @@ impl SoftVi {
                 let vs = values[t * n + s];
                 let later = &values[(t + 1) * n..(t + 2) * n];
                 for a in mdp.actions(s) {
+                    // Q_t is recomputed rather than kept from the backward pass: keeping it
+                    // would cost horizon x actions memory (4x the values on a grid) to save one
+                    // pass over the transitions per step.
                     let expected: f64 = mdp.outcomes(a).map(|(u, p)| p * later[u]).sum();
                     let w = d * (vs - costs[a] - expected).exp();
                     if w == 0.0 {
