@@ -48,7 +48,9 @@
 //! the initial `theta0` has nothing to step back to, so its failure is final at once.
 //! Structural errors (an [`Error`] anywhere in the engine error's source chain other than
 //! `Divergent`, `NonFinite`, `NotConverged` or `LearningDiverged`, e.g. `GoalUnreachable`)
-//! are returned immediately as [`Error::Engine`].
+//! are returned immediately as [`Error::Engine`]. With
+//! [`LearnerParams::max_skipped_fraction`] above 0, a step tolerates that share of its batch
+//! failing recoverably (anytime engines under a time limit) and uses the other examples.
 //!
 //! # Checkpoints
 //!
@@ -256,6 +258,13 @@ pub struct LearnerParams {
     pub shrink: f64,
     /// Optional box on `theta`. Default none.
     pub theta_box: Option<ThetaBox>,
+    /// Largest fraction in `[0, 1)` of a mini-batch's examples whose evaluation may fail with
+    /// a recoverable error (e.g. an anytime engine stopped by its time limit before any mass
+    /// reached the goal) and be left out of that step: the step then uses the mean over the
+    /// others, and the epoch counts them in [`EpochStats::skipped`]. More failures than this,
+    /// or a batch where nothing succeeds, is a divergent step as before. Default 0 (every
+    /// failure counts).
+    pub max_skipped_fraction: f64,
 }
 
 impl Default for LearnerParams {
@@ -273,6 +282,7 @@ impl Default for LearnerParams {
             max_retries: 10,
             shrink: 0.5,
             theta_box: None,
+            max_skipped_fraction: 0.0,
         }
     }
 }
@@ -347,6 +357,13 @@ impl LearnerParams {
         self
     }
 
+    /// Sets [`max_skipped_fraction`](Self::max_skipped_fraction).
+    #[must_use]
+    pub const fn max_skipped_fraction(mut self, fraction: f64) -> Self {
+        self.max_skipped_fraction = fraction;
+        self
+    }
+
     /// Sets [`max_retries`](Self::max_retries).
     #[must_use]
     pub const fn max_retries(mut self, max_retries: usize) -> Self {
@@ -405,6 +422,12 @@ impl LearnerParams {
         if !(self.shrink > 0.0 && self.shrink < 1.0) {
             bad("shrink", format!("must be in (0, 1), got {}", self.shrink))?;
         }
+        if !(0.0..1.0).contains(&self.max_skipped_fraction) {
+            bad(
+                "max_skipped_fraction",
+                format!("must be in [0, 1), got {}", self.max_skipped_fraction),
+            )?;
+        }
         if let Some(b) = &self.theta_box {
             b.validate()?;
         }
@@ -433,6 +456,9 @@ pub struct EpochStats {
     pub seconds: f64,
     /// Step-backs after divergent evaluations during the epoch.
     pub retries: usize,
+    /// Example evaluations left out of their step (see
+    /// [`LearnerParams::max_skipped_fraction`]).
+    pub skipped: usize,
 }
 
 /// The learned parameters and the training history.
@@ -680,14 +706,17 @@ fn example_term<G: Model, E: InferenceEngine>(
 }
 
 /// Mean loss and (when `with_gradient`) mean gradient over `indices`, in parallel, summed in
-/// the order of `indices`. The first fatal failure wins over retryable ones.
+/// the order of `indices`, and how many examples were left out. The first fatal failure wins
+/// over retryable ones; up to `max_skipped` retryable failures are left out of the means (as
+/// long as one example succeeds), more are returned as the first of them.
 fn batch_terms<G: Model, E: InferenceEngine>(
     examples: &[Example<G>],
     indices: &[usize],
     engine: &E,
     theta: &[f64],
     with_gradient: bool,
-) -> std::result::Result<(f64, Vec<f64>), Failure> {
+    max_skipped: usize,
+) -> std::result::Result<(f64, Vec<f64>, usize), Failure> {
     let terms: Vec<_> = indices
         .par_iter()
         .map(|&i| example_term(&examples[i], i, engine, theta, with_gradient))
@@ -695,6 +724,7 @@ fn batch_terms<G: Model, E: InferenceEngine>(
     let mut loss = 0.0;
     let mut grad = vec![0.0; if with_gradient { theta.len() } else { 0 }];
     let mut retryable = None;
+    let mut skipped = 0;
     for term in terms {
         match term {
             Ok((l, g)) => {
@@ -703,18 +733,21 @@ fn batch_terms<G: Model, E: InferenceEngine>(
             }
             Err(fatal @ Failure::Fatal(_)) => return Err(fatal),
             Err(r @ Failure::Retryable(_)) => {
+                skipped += 1;
                 retryable.get_or_insert(r);
             }
         }
     }
-    if let Some(r) = retryable {
+    if let Some(r) = retryable
+        && (skipped > max_skipped || skipped == indices.len())
+    {
         return Err(r);
     }
-    let n = indices.len() as f64;
+    let n = (indices.len() - skipped) as f64;
     for g in &mut grad {
         *g /= n;
     }
-    Ok((loss / n, grad))
+    Ok((loss / n, grad, skipped))
 }
 
 fn check_examples<G: StateSpace>(examples: &[Example<G>], theta: &[f64]) -> Result<()> {
@@ -757,8 +790,8 @@ pub fn mean_log_loss<G: Model, E: InferenceEngine>(
 ) -> Result<f64> {
     check_examples(examples, theta)?;
     let all: Vec<usize> = (0..examples.len()).collect();
-    batch_terms(examples, &all, engine, theta, false)
-        .map(|(l, _)| l)
+    batch_terms(examples, &all, engine, theta, false, 0)
+        .map(|(l, _, _)| l)
         .map_err(Failure::into_error)
 }
 
@@ -771,7 +804,9 @@ pub fn gradient<G: Model, E: InferenceEngine>(
 ) -> Result<(f64, Vec<f64>)> {
     check_examples(examples, theta)?;
     let all: Vec<usize> = (0..examples.len()).collect();
-    batch_terms(examples, &all, engine, theta, true).map_err(Failure::into_error)
+    batch_terms(examples, &all, engine, theta, true, 0)
+        .map(|(l, g, _)| (l, g))
+        .map_err(Failure::into_error)
 }
 
 /// The optimiser's state, between steps.
@@ -821,6 +856,7 @@ struct StepOutcome {
     loss: f64,
     grad: Vec<f64>,
     retries: usize,
+    skipped: usize,
 }
 
 impl Learner {
@@ -929,6 +965,7 @@ impl Learner {
         let mut loss_sum = 0.0;
         let mut grad_sum = vec![0.0; state.theta.len()];
         let mut retries = 0;
+        let mut skipped = 0;
         for (batch, indices) in order.chunks(batch_size).enumerate() {
             let out = self.step(state, examples, indices, engine, bounds, (epoch, batch))?;
             let w = indices.len() as f64;
@@ -937,6 +974,7 @@ impl Learner {
                 *a += w * g;
             }
             retries += out.retries;
+            skipped += out.skipped;
             progress.on_batch(epoch, batch, batches, out.loss);
         }
         let n = n as f64;
@@ -946,6 +984,7 @@ impl Learner {
             grad_norm: grad_sum.iter().map(|g| (g / n).powi(2)).sum::<f64>().sqrt(),
             seconds: started.elapsed().as_secs_f64(),
             retries,
+            skipped,
         };
         state.history.push(stats);
         state.epoch += 1;
@@ -1039,8 +1078,11 @@ impl Learner {
                 .map(|(t, v)| t + p.momentum * v)
                 .collect();
             bounds.project(&mut y);
-            match batch_terms(examples, indices, engine, &y, true) {
-                Ok((loss, mut grad)) => {
+            // Truncation is the documented meaning of a fraction of a batch.
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let max_skipped = (p.max_skipped_fraction * indices.len() as f64) as usize;
+            match batch_terms(examples, indices, engine, &y, true, max_skipped) {
+                Ok((loss, mut grad, skipped)) => {
                     for ((g, x), a) in grad.iter_mut().zip(&y).zip(state.accum.iter_mut()) {
                         *g += p.l2 * x;
                         *a += *g * *g;
@@ -1057,6 +1099,7 @@ impl Learner {
                         loss,
                         grad,
                         retries,
+                        skipped,
                     });
                 }
                 Err(Failure::Fatal(e)) => return Err(e),
@@ -1461,6 +1504,72 @@ mod tests {
                 grad[i]
             );
         }
+    }
+
+    /// [`TestEngine`], except that it fails (recoverably, as an engine stopped by its time
+    /// limit would) on graphs whose start has `fail_width` successors.
+    struct FailsOnWidth {
+        fail_width: usize,
+    }
+
+    impl InferenceEngine for FailsOnWidth {
+        type Error = Error;
+        fn infer<G: Model>(&self, graph: &G, theta: &[f64]) -> Result<Inference<G::State>> {
+            let mut out = Vec::new();
+            graph.successors(&graph.start(), &mut out);
+            if out.len() == self.fail_width {
+                return Err(Error::NotConverged {
+                    method: "test",
+                    iterations: 0,
+                    last_change: f64::INFINITY,
+                });
+            }
+            TestEngine.infer(graph, theta)
+        }
+    }
+
+    #[test]
+    fn learner_leaves_out_failed_examples_up_to_the_allowed_fraction() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let good = layered_dag(3, 3, 3, &mut rng);
+        let bad = layered_dag(3, 4, 3, &mut rng);
+        let theta = [0.8, 1.3, 0.6];
+        let mut examples: Vec<Example<TestGraph>> = (0..10)
+            .map(|_| Example::new(good.clone(), sample_demo(&good, &theta, &mut rng)).unwrap())
+            .collect();
+        let only_good = examples.clone();
+        examples.extend(
+            (0..2).map(|_| Example::new(bad.clone(), sample_demo(&bad, &theta, &mut rng)).unwrap()),
+        );
+        let engine = FailsOnWidth { fail_width: 4 };
+        let base = LearnerParams::new().epochs(3).batch_size(12).max_retries(0);
+        // By default every failure counts: the first step has nothing to step back to.
+        let err = base.clone().validate().unwrap().fit(&examples, &engine, &[1.0; 3]);
+        assert!(matches!(err, Err(Error::LearningDiverged { .. })), "{err:?}");
+        // 2 of 12 is below 0.2: each step uses the 10 others, exactly as training on them alone.
+        let tolerant = base.clone().max_skipped_fraction(0.2).validate().unwrap();
+        let model = tolerant.fit(&examples, &engine, &[1.0; 3]).unwrap();
+        assert!(model.history.iter().all(|h| h.skipped == 2), "{:?}", model.history);
+        let alone = base.batch_size(10).validate().unwrap();
+        let reference = alone.fit(&only_good, &engine, &[1.0; 3]).unwrap();
+        for (a, b) in model.theta.iter().zip(&reference.theta) {
+            assert!((a - b).abs() <= 1e-12, "{:?} vs {:?}", model.theta, reference.theta);
+        }
+        // A smaller allowance is exceeded.
+        let strict = LearnerParams::new()
+            .epochs(1)
+            .batch_size(12)
+            .max_retries(0)
+            .max_skipped_fraction(0.1)
+            .validate()
+            .unwrap();
+        assert!(strict.fit(&examples, &engine, &[1.0; 3]).is_err());
+        assert!(
+            LearnerParams::new()
+                .max_skipped_fraction(1.0)
+                .validate()
+                .is_err()
+        );
     }
 
     fn recovery_problem(n: usize) -> (Vec<Example<TestGraph>>, Vec<f64>) {
@@ -1969,6 +2078,7 @@ mod tests {
                 grad_norm: 0.5,
                 seconds: 0.1,
                 retries: 1,
+                skipped: 0,
             }],
         };
         let bytes = postcard::to_stdvec(&model).unwrap();
