@@ -26,9 +26,13 @@
 //! `out`; `features` and `cost` are O(1); the heuristic is `O(|E|)` per state after an
 //! `O(|V|^3)` table per `theta` (see [`crate::heuristic`]).
 
-use ioc_core::{ActionId, CostToGoBound, StateSpace, Successors, Transition, TransitionFeatures};
+use ioc_core::{
+    ActionId, CostToGoBound, Demonstration, StateSpace, Successors, Transition, TransitionFeatures,
+};
 
 pub use crate::features::NONE;
+use crate::demo::CharDemo;
+use crate::error::{Error, Result};
 use crate::features::{Geometry, MoveKind, NUM_FEATURES};
 use crate::heuristic::{Cache, HeuristicKind};
 use crate::skeleton::Skeleton;
@@ -225,6 +229,24 @@ impl CharProcess {
                 CharState::at(Some(s.cur), dest, s.covered | bit)
             }
         }
+    }
+
+    /// `demo` as a path of this process (start first, goal last; action = destination node),
+    /// the form ioc-core's learner takes. Errors: [`Error::InvalidDemonstration`] if `demo`
+    /// is not a valid path to the goal on this skeleton ([`CharDemo::validate`]). `O(L |E|)`.
+    pub fn demonstration(&self, demo: &CharDemo) -> Result<Demonstration<CharState>> {
+        demo.validate(&self.skeleton)?;
+        let mut s = CharState::START;
+        let mut states = vec![s];
+        let mut actions = Vec::with_capacity(demo.nodes.len());
+        for &d in &demo.nodes {
+            s = self.step(&s, d).ok_or_else(|| Error::InvalidDemonstration {
+                what: format!("no move from {s:?} to node {d}"),
+            })?;
+            states.push(s);
+            actions.push(ActionId::from(d));
+        }
+        Ok(Demonstration { states, actions })
     }
 
     /// The per-`theta` heuristic table cache (shared by every `CostToGoBound` call).

@@ -5,8 +5,10 @@
 
 use std::path::{Path, PathBuf};
 
+use ioc_core::StateSpace;
+
 use domains_char::{
-    Alphabet, CharDemo, Drawing, Skeleton, SkeletonParams, Step, StrokeMap, load_alphabet,
+    Alphabet, CharDemo, CharProcess, Drawing, Skeleton, SkeletonParams, Step, StrokeMap, load_alphabet,
     skeletonize,
 };
 
@@ -121,6 +123,12 @@ fn every_latin_drawing_gives_a_valid_skeleton_and_demonstration() {
         // The demonstration is a valid path to the goal that follows the strokes.
         let demo = CharDemo::from_strokes(&s, &m).unwrap();
         demo.validate(&s).unwrap_or_else(|e| panic!("{name}: {e}"));
+        // ... and the same path in the process: a goal reached only by its last move.
+        let process = CharProcess::new(s.clone());
+        let path = process.demonstration(&demo).unwrap();
+        assert_eq!(path.states.len(), demo.nodes.len() + 1);
+        let last = path.states.len() - 1;
+        assert!(path.states.iter().enumerate().all(|(t, x)| process.is_goal(x) == (t == last)));
         let steps = demo.steps(&s).unwrap();
         assert!(
             matches!(steps[0], Step::Start { to } if Some(&to) == m.strokes.iter().flatten().next())
