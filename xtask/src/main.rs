@@ -17,7 +17,7 @@ const USAGE: &str = "\
 cargo xtask: project automation for large-scale-ioc
 
 USAGE:
-    cargo xtask reproduce-paper [--quick] [--only EXP,...] [--out DIR] [--datasets DIR]
+    cargo xtask reproduce-paper [--quick] [--only EXP,...] [--out DIR] [--datasets DIR] [--char-data DIR]
     cargo xtask infer --mdp FILE --theta FILE [--method exact|softstar|softvi|beam] [...]
     cargo xtask learn --mdp FILE [--method exact|softstar|beam] [--epochs N] [...]
     cargo xtask help
@@ -34,6 +34,8 @@ OPTIONS:
     --out DIR         output directory [default: <workspace>/results]
     --datasets DIR    dataset root [default: $IOC_DATASETS, else <workspace>/../shared/datasets
                       if it exists, else <workspace>/datasets]
+    --char-data DIR   an Omniglot alphabet folder for the char experiment
+                      [default: <datasets>/omniglot-latin]
     -h, --help        print this help
 ";
 
@@ -44,6 +46,7 @@ struct ReproduceArgs {
     only: Vec<String>,
     out: Option<PathBuf>,
     datasets: Option<PathBuf>,
+    char_data: Option<PathBuf>,
 }
 
 /// The workspace root (the parent of this crate's manifest directory).
@@ -90,6 +93,9 @@ fn parse_reproduce(args: impl IntoIterator<Item = String>) -> Result<Option<Repr
             "--datasets" => {
                 out.datasets = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
             }
+            "--char-data" => {
+                out.char_data = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
+            }
             other => {
                 bail!("unknown argument `{other}` for reproduce-paper (see `cargo xtask --help`)")
             }
@@ -122,7 +128,8 @@ fn reproduce_paper(args: ReproduceArgs) -> Result<bool> {
     let out_dir = args.out.unwrap_or_else(|| workspace_root().join("results"));
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("creating output directory {}", out_dir.display()))?;
-    let ctx = Context::new(args.quick, out_dir, resolve_datasets(args.datasets));
+    let mut ctx = Context::new(args.quick, out_dir, resolve_datasets(args.datasets));
+    ctx.char_data = args.char_data;
     report::run_all(&ctx, &selected)
 }
 

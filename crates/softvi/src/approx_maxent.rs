@@ -194,9 +194,9 @@ pub struct ApproxMaxEntParams {
     pub states_per_iteration: Option<usize>,
     /// `K`: iteration limit.
     pub max_iterations: usize,
-    /// Wall-clock limit for the whole run (checked every few backups and every few forward
-    /// steps). Forward paths unfinished when it runs out are discarded; if none has reached a
-    /// goal by then, `expected_features` is `None`.
+    /// Wall-clock limit of the backups (checked every few backups); the forward pass for the
+    /// features may take up to a further 10% of it (checked every few steps). Forward paths
+    /// unfinished then are discarded; if none has reached a goal, `expected_features` is `None`.
     pub time_limit: Option<Duration>,
     /// Largest number of states in the value table (bounded memory); states beyond it are
     /// valued at the prior and never backed up.
@@ -372,6 +372,7 @@ impl ApproxMaxEnt {
             });
         }
         let expected_features = if self.params.expected_features {
+            run.in_forward = true;
             run.forward()?
         } else {
             None
@@ -478,6 +479,9 @@ struct Run<'a, G: Model> {
     theta: &'a [f64],
     params: &'a ApproxMaxEntParams,
     started: Instant,
+    /// Set for the forward pass, which may run a further 10% of the time limit, so that a
+    /// run whose backups used the whole limit still returns expected features.
+    in_forward: bool,
     rng: ChaCha8Rng,
     table: Table<G::State>,
     /// Transitions of the state being backed up, grouped by action.
@@ -522,6 +526,7 @@ impl<'a, G: Model> Run<'a, G> {
             theta,
             params,
             started,
+            in_forward: false,
             rng: ChaCha8Rng::seed_from_u64(params.seed),
             table: Table {
                 index: HashMap::with_hasher(FxBuild),
@@ -565,9 +570,10 @@ impl<'a, G: Model> Run<'a, G> {
     }
 
     fn over_time(&self) -> bool {
-        self.params
-            .time_limit
-            .is_some_and(|t| self.started.elapsed() >= t)
+        self.params.time_limit.is_some_and(|t| {
+            let limit = if self.in_forward { t + t / 10 } else { t };
+            self.started.elapsed() >= limit
+        })
     }
 
     fn push_trace(&mut self) {

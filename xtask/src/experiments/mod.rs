@@ -1,6 +1,7 @@
 //! The experiment registry: every experiment `reproduce-paper` can run, and what they share.
 
 mod baselines;
+mod char;
 mod synthetic;
 
 use std::path::PathBuf;
@@ -16,11 +17,10 @@ pub struct Context {
     /// Output directory (exists).
     pub out_dir: PathBuf,
     /// Dataset root (may not exist; experiments that need data report what is missing).
-    #[allow(
-        dead_code,
-        reason = "used by the dataset experiments, not by the synthetic one"
-    )]
     pub datasets_dir: PathBuf,
+    /// `--char-data DIR`: an Omniglot alphabet folder for the character experiment (default
+    /// `<datasets>/omniglot-latin`).
+    pub char_data: Option<PathBuf>,
     /// Shared progress display; add bars with [`Context::spinner`] / [`Context::bar`].
     pub progress: MultiProgress,
 }
@@ -32,6 +32,7 @@ impl Context {
             quick,
             out_dir,
             datasets_dir,
+            char_data: None,
             progress: MultiProgress::new(),
         }
     }
@@ -112,7 +113,7 @@ pub trait Experiment {
 
 /// Every experiment, in report order.
 pub fn registry() -> Vec<Box<dyn Experiment>> {
-    vec![Box::new(synthetic::Synthetic)]
+    vec![Box::new(synthetic::Synthetic), Box::new(char::Char)]
 }
 
 /// The experiments named by `--only` (all of them when `only` is empty), in registry order.

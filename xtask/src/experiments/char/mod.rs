@@ -1,0 +1,1011 @@
+//! The character experiment (thesis ch. 5, Figures 5.2 left and 5.3 left): MaxEnt IOC of pen
+//! stroke order on real Omniglot drawings, trained with SoftStar, heuristic-guided sampling
+//! and approximate MaxEnt; test log-loss per epoch, inference efficiency on one test drawing,
+//! SoftStar's convergence time over the test set, the learned weights and a stroke-order page.
+
+mod astar;
+mod data;
+mod strokes;
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result, anyhow};
+use domains_char::{CharProcess, FEATURE_NAMES, NUM_FEATURES};
+use indicatif::ProgressBar;
+use ioc_core::learner::{EpochStats, Progress};
+use ioc_core::{Example, InferenceEngine, LearnerParams, ThetaBox};
+use rand::SeedableRng;
+use rand::seq::IndexedRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use serde_json::json;
+use softstar::SoftStarParams;
+
+use self::data::{CharData, Item};
+use super::{Context, Experiment, ExperimentReport};
+use crate::plot::{LineChart, Series};
+use crate::report::{fmt_num, fmt_seconds, thesis_f64};
+
+/// Seed of the split, the learner's shuffling and every sampling engine.
+const SEED: u64 = 20_150_502;
+/// SoftStar's tolerance `eps` (nats) in training and evaluation: a log-loss known to 0.01.
+const EPSILON: f64 = 1e-2;
+/// Beam width of the beam-search trace (as the synthetic experiment).
+const BEAM_WIDTH: usize = 1_000;
+
+/// The starting weights: every feature 0.5, except a draw constant of 5 and a lift constant of
+/// 8. Costs must be large enough that `Z` is finite (every cycle of retraces and lifts must
+/// lose mass); with these the free-move bound `rho` is about `1e-3` on real skeletons, so every
+/// engine starts where it can work. The learner keeps `theta >= 0` (so every cost is `>= 0`).
+fn theta0() -> Vec<f64> {
+    let mut t = vec![0.5; NUM_FEATURES];
+    t[domains_char::features::DRAW + 8] = 5.0;
+    t[domains_char::features::LIFT + 8] = 8.0;
+    t
+}
+
+/// Sizes and time caps of one run.
+#[derive(Debug, Clone, Serialize)]
+struct Plan {
+    train: usize,
+    test: usize,
+    epochs: usize,
+    batch_size: usize,
+    step_size: f64,
+    /// SoftStar's work cap in training and evaluation: states popped (expanded). A work cap,
+    /// not a clock, so that SoftStar's results do not change from run to run.
+    softstar_max_pops: u64,
+    /// Wall-clock cap of one inference while training: the sampling baselines' budget (they
+    /// are seeded, but how far they get depends on the machine), and SoftStar's safety net.
+    train_cap_seconds: f64,
+    /// Cap of one SoftStar inference when evaluating test log-loss.
+    eval_cap_seconds: f64,
+    /// Cap of one method in the inference-efficiency trace.
+    trace_cap_seconds: f64,
+    /// Cap of one SoftStar run when timing convergence over the test set.
+    convergence_cap_seconds: f64,
+    /// Largest number of states the most-likely-path planner may discover.
+    planner_max_states: usize,
+}
+
+impl Plan {
+    fn new(quick: bool) -> Self {
+        if quick {
+            Self {
+                train: 40,
+                test: 13,
+                epochs: 3,
+                batch_size: 8,
+                step_size: 0.5,
+                softstar_max_pops: 10_000,
+                train_cap_seconds: 0.1,
+                eval_cap_seconds: 0.2,
+                trace_cap_seconds: 1.0,
+                convergence_cap_seconds: 1.0,
+                planner_max_states: 300_000,
+            }
+        } else {
+            Self {
+                train: 400,
+                test: 52,
+                epochs: 10,
+                batch_size: 16,
+                step_size: 0.5,
+                softstar_max_pops: 50_000,
+                train_cap_seconds: 1.0,
+                eval_cap_seconds: 2.0,
+                trace_cap_seconds: 30.0,
+                convergence_cap_seconds: 30.0,
+                planner_max_states: 4_000_000,
+            }
+        }
+    }
+
+    fn cap(seconds: f64) -> Duration {
+        Duration::from_secs_f64(seconds)
+    }
+}
+
+/// A training method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Method {
+    SoftStar,
+    HeuristicSampling,
+    ApproxMaxEnt,
+}
+
+impl Method {
+    const ALL: [Self; 3] = [Self::SoftStar, Self::HeuristicSampling, Self::ApproxMaxEnt];
+
+    /// Key in `char.json`.
+    const fn key(self) -> &'static str {
+        match self {
+            Self::SoftStar => "softstar",
+            Self::HeuristicSampling => "heuristic_sampling",
+            Self::ApproxMaxEnt => "approx_maxent",
+        }
+    }
+
+    const fn label(self) -> &'static str {
+        match self {
+            Self::SoftStar => "SoftStar",
+            Self::HeuristicSampling => "heuristic-guided sampling (Algorithm 3)",
+            Self::ApproxMaxEnt => "approximate MaxEnt (Huang et al. 2015)",
+        }
+    }
+}
+
+/// SoftStar to `eps`, stopped after `max_pops` expansions (if any) or `cap` seconds (a safety
+/// net far above what the work cap takes, so it does not decide results).
+fn softstar(eps: f64, max_pops: Option<u64>, cap: f64) -> Result<softstar::SoftStar> {
+    SoftStarParams {
+        max_pops,
+        time_limit: Some(Plan::cap(cap)),
+        ..SoftStarParams::new(eps)
+    }
+    .validate()
+    .map_err(|e| anyhow!("SoftStar parameters: {e}"))
+}
+
+/// Test log-loss of one weight vector, evaluated by SoftStar.
+#[derive(Debug, Clone, Serialize)]
+struct Evaluation {
+    /// Mean `-ln P(demo)` over the test drawings SoftStar could evaluate.
+    mean_log_loss: f64,
+    /// Drawings SoftStar could not evaluate within the cap (no mass reached the goal).
+    failed: usize,
+    /// Drawings where SoftStar stopped at the cap before its tolerance.
+    unconverged: usize,
+    /// Mean of SoftStar's error bounds (nats) over the evaluated drawings.
+    mean_bound: f64,
+    /// Why the first failed drawing failed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    first_failure: Option<String>,
+}
+
+/// Test log-loss `cost(demo) + ln Z` of `theta` over `items`, with SoftStar; in parallel.
+#[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
+fn evaluate(items: &[&Item], engine: &softstar::SoftStar, theta: &[f64]) -> Evaluation {
+    let terms: Vec<std::result::Result<(f64, bool, f64), String>> = items
+        .par_iter()
+        .map(|item| {
+            let inf = engine
+                .infer(&item.example_graph(), theta)
+                .map_err(|e| format!("{}: {e}", item.label()))?;
+            let cost = ioc_core::numerics::dot(theta, item.example.feature_counts());
+            let loss = cost + inf.log_partition;
+            if loss.is_finite() {
+                Ok((loss, inf.converged, inf.bound))
+            } else {
+                Err(format!(
+                    "{}: no mass reached the goal within the work cap",
+                    item.label()
+                ))
+            }
+        })
+        .collect();
+    let ok: Vec<(f64, bool, f64)> = terms
+        .iter()
+        .filter_map(|t| t.as_ref().ok())
+        .copied()
+        .collect();
+    let first_failure = terms.iter().find_map(|t| t.as_ref().err().cloned());
+    let n = ok.len().max(1) as f64;
+    Evaluation {
+        mean_log_loss: if ok.is_empty() {
+            f64::NAN
+        } else {
+            ok.iter().map(|t| t.0).sum::<f64>() / n
+        },
+        failed: terms.len() - ok.len(),
+        unconverged: ok.iter().filter(|t| !t.1).count(),
+        mean_bound: ok.iter().map(|t| t.2).sum::<f64>() / n,
+        first_failure,
+    }
+}
+
+impl Item {
+    /// The drawing's decision process (the example's graph).
+    fn example_graph(&self) -> CharProcess {
+        CharProcess::new(self.skeleton.clone())
+    }
+}
+
+/// A progress bar over the mini-batches of one method's training.
+struct Bar<'a>(&'a ProgressBar);
+
+impl Progress for Bar<'_> {
+    fn on_batch(&self, _epoch: usize, _batch: usize, _batches: usize, loss: f64) {
+        self.0.inc(1);
+        self.0.set_message(format!("batch log-loss {loss:.2}"));
+    }
+}
+
+/// One method's training run.
+#[derive(Debug, Clone, Serialize)]
+struct Trained {
+    method: &'static str,
+    /// Seconds spent in training (not in evaluation).
+    train_seconds: f64,
+    /// Per epoch: mean training log-loss (at the look-ahead points).
+    train_log_loss: Vec<f64>,
+    /// Per epoch: test log-loss and how it was evaluated.
+    test: Vec<Evaluation>,
+    /// Per epoch: examples left out of their step (inference stopped before reaching the goal).
+    skipped: Vec<usize>,
+    /// Per epoch: step-backs after divergent evaluations.
+    retries: Vec<usize>,
+    theta: Vec<f64>,
+    /// Why training stopped early, if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
+}
+
+/// Trains `method` epoch by epoch (resuming from a checkpoint after each, so the test loss can
+/// be measured between epochs), evaluating the test log-loss after every epoch.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "one call site; all are distinct inputs"
+)]
+fn train_method<E: InferenceEngine>(
+    ctx: &Context,
+    method: Method,
+    engine: &E,
+    train: &[Example<CharProcess>],
+    test: &[&Item],
+    eval: &softstar::SoftStar,
+    plan: &Plan,
+    checkpoint: &Path,
+) -> Trained {
+    // A fresh run every time: the timing must cover all epochs.
+    let _ = std::fs::remove_file(checkpoint);
+    let batches = train.len().div_ceil(plan.batch_size.min(train.len()));
+    let bar = ctx.bar((batches * plan.epochs) as u64, method.label());
+    let mut out = Trained {
+        method: method.key(),
+        train_seconds: 0.0,
+        train_log_loss: Vec::new(),
+        test: Vec::new(),
+        skipped: Vec::new(),
+        retries: Vec::new(),
+        theta: theta0(),
+        error: None,
+    };
+    for epoch in 1..=plan.epochs {
+        let learner = LearnerParams::new()
+            .epochs(epoch)
+            .batch_size(plan.batch_size)
+            .step_size(plan.step_size)
+            .seed(SEED)
+            .max_skipped_fraction(0.75)
+            .theta_box(ThetaBox::Uniform {
+                lower: 0.0,
+                upper: 1e3,
+            })
+            .checkpoint(checkpoint)
+            .validate();
+        let started = Instant::now();
+        let fitted = learner
+            .map_err(anyhow::Error::from)
+            .and_then(|l| Ok(l.fit_with_progress(train, engine, &theta0(), &Bar(&bar))?));
+        out.train_seconds += started.elapsed().as_secs_f64();
+        let fitted = match fitted {
+            Ok(f) => f,
+            Err(e) => {
+                ctx.log(format!(
+                    "  {}: training stopped at epoch {epoch}: {e:#}",
+                    method.label()
+                ));
+                out.error = Some(format!("epoch {epoch}: {e:#}"));
+                break;
+            }
+        };
+        let last: Option<&EpochStats> = fitted.history.last();
+        out.train_log_loss
+            .push(last.map_or(f64::NAN, |h| h.mean_train_log_loss));
+        out.skipped.push(last.map_or(0, |h| h.skipped));
+        out.retries.push(last.map_or(0, |h| h.retries));
+        out.theta = fitted.theta;
+        let ev = evaluate(test, eval, &out.theta);
+        ctx.log(format!(
+            "  {} epoch {epoch}: train {:.3}, test {:.3} nats ({} skipped in training; test: {} failed, {} unconverged, mean bound {:.3})",
+            method.label(),
+            out.train_log_loss.last().copied().unwrap_or(f64::NAN),
+            ev.mean_log_loss,
+            out.skipped.last().copied().unwrap_or(0),
+            ev.failed,
+            ev.unconverged,
+            ev.mean_bound
+        ));
+        out.test.push(ev);
+    }
+    bar.finish_and_clear();
+    out
+}
+
+/// One method's anytime estimate of `d_soft(goal)` on the trace drawing.
+#[derive(Debug, Clone, Serialize)]
+struct Trace {
+    method: String,
+    seconds: f64,
+    converged: bool,
+    d_soft: f64,
+    /// `[seconds, estimate of d_soft(goal)]` (finite estimates only).
+    points: Vec<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    error: Option<String>,
+}
+
+fn trace_of<E: InferenceEngine>(
+    method: &str,
+    engine: &E,
+    graph: &CharProcess,
+    theta: &[f64],
+) -> Trace {
+    match engine.infer(graph, theta) {
+        Ok(inf) => Trace {
+            method: method.to_owned(),
+            seconds: inf.seconds,
+            converged: inf.converged,
+            d_soft: inf.d_soft_goal(),
+            points: inf
+                .trace
+                .iter()
+                .filter(|p| p.log_partition.is_finite())
+                .map(|p| [p.seconds, -p.log_partition])
+                .collect(),
+            error: None,
+        },
+        Err(e) => Trace {
+            method: method.to_owned(),
+            seconds: f64::NAN,
+            converged: false,
+            d_soft: f64::NAN,
+            points: Vec::new(),
+            error: Some(e.to_string()),
+        },
+    }
+}
+
+/// The inference-efficiency comparison (thesis Fig. 5.3 left) on `item` under `theta`.
+fn traces(ctx: &Context, item: &Item, theta: &[f64], plan: &Plan) -> Result<Vec<Trace>> {
+    let graph = item.example_graph();
+    let cap = Plan::cap(plan.trace_cap_seconds);
+    let spinner = ctx.spinner(format!("inference trace on {}", item.label()));
+    let mut out = Vec::new();
+    let base = SoftStarParams {
+        time_limit: Some(cap),
+        expected_features: false,
+        ..SoftStarParams::new(1e-3)
+    };
+    spinner.set_message("inference trace: SoftStar");
+    out.push(trace_of(
+        "SoftStar",
+        &base.clone().validate()?,
+        &graph,
+        theta,
+    ));
+    spinner.set_message("inference trace: unguided search");
+    out.push(trace_of(
+        "unguided search (h = 0)",
+        &base.clone().unguided().validate()?,
+        &graph,
+        theta,
+    ));
+    spinner.set_message("inference trace: beam search");
+    let beam = SoftStarParams {
+        beam_width: Some(BEAM_WIDTH),
+        refine_heuristic: false,
+        ..base
+    }
+    .validate()?;
+    out.push(trace_of(
+        &format!("beam search (width {BEAM_WIDTH})"),
+        &beam,
+        &graph,
+        theta,
+    ));
+    spinner.set_message("inference trace: MCMC");
+    let mcmc = softvi::McmcParams {
+        samples: u64::MAX / 2,
+        time_limit: Some(cap),
+        seed: SEED,
+        ..softvi::McmcParams::default()
+    }
+    .validate()?;
+    out.push(trace_of("reversible-jump MCMC", &mcmc, &graph, theta));
+    spinner.finish_and_clear();
+    Ok(out)
+}
+
+/// SoftStar's convergence time on every test drawing under `theta` (one at a time, so the
+/// times are not shared with other work).
+#[derive(Debug, Clone, Serialize)]
+struct Convergence {
+    seconds: Vec<f64>,
+    converged: usize,
+    mean_seconds: f64,
+    max_seconds: f64,
+    median_seconds: f64,
+}
+
+#[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
+fn convergence(ctx: &Context, test: &[&Item], theta: &[f64], plan: &Plan) -> Result<Convergence> {
+    let engine = softstar(EPSILON, None, plan.convergence_cap_seconds)?;
+    let bar = ctx.bar(
+        test.len() as u64,
+        "SoftStar convergence over the test drawings",
+    );
+    let mut seconds = Vec::new();
+    let mut converged = 0;
+    for item in test {
+        let started = Instant::now();
+        let ok = engine
+            .infer(&item.example_graph(), theta)
+            .is_ok_and(|inf| inf.converged);
+        seconds.push(started.elapsed().as_secs_f64());
+        converged += usize::from(ok);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let mut sorted = seconds.clone();
+    sorted.sort_by(f64::total_cmp);
+    Ok(Convergence {
+        mean_seconds: seconds.iter().sum::<f64>() / seconds.len().max(1) as f64,
+        max_seconds: sorted.last().copied().unwrap_or(f64::NAN),
+        median_seconds: sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
+        seconds,
+        converged,
+    })
+}
+
+/// What the learned weights say, computed from them (thesis: start top-left, edge draws
+/// preferred to pen lifts, smooth angles preferred when drawing).
+#[derive(Debug, Clone, Serialize)]
+struct Interpretation {
+    /// Pen-down cost at the four corners of the unit frame.
+    start_cost: [(&'static str, f64); 4],
+    /// Mean cost of an edge draw and of a pen lift, over every move of the test skeletons
+    /// after a draw.
+    mean_draw_cost: f64,
+    mean_lift_cost: f64,
+    /// Edge-draw cost, after a draw, of the turn angles 0, pi/2 and pi (turn terms only).
+    turn_cost: [f64; 3],
+    sentences: Vec<String>,
+}
+
+#[allow(clippy::cast_precision_loss, reason = "counts of moves")]
+fn interpret(theta: &[f64], test: &[&Item]) -> Interpretation {
+    use domains_char::features::{DRAW, INITIAL, INVERSE_OFFSET};
+    let init = |x: f64, y: f64| {
+        theta[INITIAL] * x
+            + theta[INITIAL + 1] * (1.0 - x)
+            + theta[INITIAL + 2] * y
+            + theta[INITIAL + 3] * (1.0 - y)
+    };
+    let start_cost = [
+        ("top-left", init(0.0, 1.0)),
+        ("top-right", init(1.0, 1.0)),
+        ("bottom-left", init(0.0, 0.0)),
+        ("bottom-right", init(1.0, 0.0)),
+    ];
+    let (mut draws, mut lifts) = ((0.0, 0usize), (0.0, 0usize));
+    for item in test {
+        let p = item.example_graph();
+        let g = p.geometry();
+        let n = u8::try_from(p.num_nodes()).unwrap_or(u8::MAX);
+        for &(a, b) in item.skeleton.edges() {
+            for (prev, cur) in [(a, b), (b, a)] {
+                for dest in (0..n).filter(|&d| d != cur) {
+                    let c = g.cost(prev, cur, dest, theta);
+                    if item.skeleton.edge_between(cur, dest).is_some() {
+                        draws = (draws.0 + c, draws.1 + 1);
+                    } else {
+                        lifts = (lifts.0 + c, lifts.1 + 1);
+                    }
+                }
+            }
+        }
+    }
+    let mean = |(s, n): (f64, usize)| if n == 0 { f64::NAN } else { s / n as f64 };
+    let (mean_draw_cost, mean_lift_cost) = (mean(draws), mean(lifts));
+    let turn = |a: f64| theta[DRAW] * a + theta[DRAW + 4] / (a + INVERSE_OFFSET);
+    let pi = std::f64::consts::PI;
+    let turn_cost = [turn(0.0), turn(pi / 2.0), turn(pi)];
+
+    let mut sentences = Vec::new();
+    let best = start_cost
+        .iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .copied()
+        .unwrap_or(("?", f64::NAN));
+    let worst = start_cost
+        .iter()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .copied()
+        .unwrap_or(("?", f64::NAN));
+    sentences.push(format!(
+        "Pen down: the cheapest corner is {} ({:.2} nats; the dearest, {}, costs {:.2}), so strokes {} start top-left.",
+        best.0,
+        best.1,
+        worst.0,
+        worst.1,
+        if best.0 == "top-left" { "do" } else { "do not" }
+    ));
+    sentences.push(format!(
+        "Moves: an edge draw costs {mean_draw_cost:.2} nats on average and a pen lift {mean_lift_cost:.2}, so edge draws are {} to pen lifts (by {:.2} nats).",
+        if mean_draw_cost < mean_lift_cost {
+            "preferred"
+        } else {
+            "not preferred"
+        },
+        (mean_lift_cost - mean_draw_cost).abs()
+    ));
+    sentences.push(format!(
+        "Angles: continuing straight costs {:.2} nats, a right-angle turn {:.2}, a reversal {:.2} (turn terms of an edge draw after a draw), so smooth continuation is {}.",
+        turn_cost[0],
+        turn_cost[1],
+        turn_cost[2],
+        if turn_cost[0] < turn_cost[1] && turn_cost[1] < turn_cost[2] {
+            "preferred"
+        } else if turn_cost[0] < turn_cost[2] {
+            "preferred over reversals, though not monotonically"
+        } else {
+            "not preferred"
+        }
+    ));
+    Interpretation {
+        start_cost,
+        mean_draw_cost,
+        mean_lift_cost,
+        turn_cost,
+        sentences,
+    }
+}
+
+/// The most likely stroke order: the least-cost path (on a deterministic graph the path of
+/// largest probability `e^{-cost} / Z`), by A* with the process's admissible heuristic; `None`
+/// if it needs more than the plan's state limit.
+fn most_likely(item: &Item, theta: &[f64], plan: &Plan) -> Option<Vec<u8>> {
+    let (actions, _) =
+        astar::least_cost_path(&item.example_graph(), theta, plan.planner_max_states)?;
+    actions.iter().map(|&a| u8::try_from(a).ok()).collect()
+}
+
+/// The character experiment.
+pub struct Char;
+
+impl Experiment for Char {
+    fn name(&self) -> &'static str {
+        "char"
+    }
+
+    fn description(&self) -> &'static str {
+        "stroke order of Omniglot characters: SoftStar vs sampling baselines (thesis Figs. 5.2-5.3 left)"
+    }
+
+    #[allow(clippy::too_many_lines, reason = "the experiment's steps, in order")]
+    fn run(&self, ctx: &Context) -> Result<ExperimentReport> {
+        let started = Instant::now();
+        let plan = Plan::new(ctx.quick);
+        let dir = ctx
+            .char_data
+            .clone()
+            .unwrap_or_else(|| ctx.datasets_dir.join("omniglot-latin"));
+        let spinner = ctx.spinner(format!("loading {}", dir.display()));
+        let data = data::load(&dir)?;
+        spinner.finish_and_clear();
+        ctx.log(format!(
+            "char: {} drawings ({} skipped), skeletons |V| mean {:.2}, |E| mean {:.2} (max {})",
+            data.items.len(),
+            data.skipped.len(),
+            data.stats.mean_nodes,
+            data.stats.mean_edges,
+            data.stats.max_edges
+        ));
+        let characters: Vec<u32> = data.items.iter().map(|i| i.character).collect();
+        let (mut train_idx, mut test_idx) = data::split(&characters, 2, 400, SEED);
+        let full_sizes = (train_idx.len(), test_idx.len());
+        train_idx.truncate(plan.train);
+        test_idx.truncate(plan.test);
+        let train: Vec<Example<CharProcess>> = train_idx
+            .iter()
+            .map(|&i| data.items[i].example.clone())
+            .collect();
+        let test: Vec<&Item> = test_idx.iter().map(|&i| &data.items[i]).collect();
+
+        let eval = softstar(
+            EPSILON,
+            Some(2 * plan.softstar_max_pops),
+            10.0 * plan.eval_cap_seconds,
+        )?;
+        let checkpoints = ctx.out_dir.join("char-checkpoints");
+        std::fs::create_dir_all(&checkpoints)
+            .with_context(|| format!("creating {}", checkpoints.display()))?;
+        let cap = Plan::cap(plan.train_cap_seconds);
+        let mut trained = Vec::new();
+        for method in Method::ALL {
+            let ckpt = checkpoints.join(format!("{}.postcard", method.key()));
+            let run = match method {
+                Method::SoftStar => {
+                    let e = softstar(
+                        EPSILON,
+                        Some(plan.softstar_max_pops),
+                        10.0 * plan.train_cap_seconds,
+                    )?;
+                    train_method(ctx, method, &e, &train, &test, &eval, &plan, &ckpt)
+                }
+                Method::HeuristicSampling => {
+                    let e = softvi::HeuristicViParams {
+                        max_iterations: u64::MAX / 2,
+                        time_limit: Some(cap),
+                        seed: SEED,
+                        ..softvi::HeuristicViParams::default()
+                    }
+                    .validate()?;
+                    train_method(ctx, method, &e, &train, &test, &eval, &plan, &ckpt)
+                }
+                Method::ApproxMaxEnt => {
+                    let e = softvi::ApproxMaxEntParams {
+                        max_iterations: usize::MAX / 2,
+                        time_limit: Some(cap),
+                        seed: SEED,
+                        ..softvi::ApproxMaxEntParams::default()
+                    }
+                    .validate()?;
+                    train_method(ctx, method, &e, &train, &test, &eval, &plan, &ckpt)
+                }
+            };
+            trained.push(run);
+        }
+        let theta = trained[0].theta.clone();
+
+        // One seeded random test drawing for the inference-efficiency trace.
+        let mut rng = ChaCha8Rng::seed_from_u64(SEED);
+        let trace_item = *test
+            .choose(&mut rng)
+            .ok_or_else(|| anyhow!("no test drawing"))?;
+        let traces = traces(ctx, trace_item, &theta, &plan)?;
+        let conv = convergence(ctx, &test, &theta, &plan)?;
+        let interp = interpret(&theta, &test);
+
+        // The stroke-order page: the first test drawing of each character.
+        let spinner = ctx.spinner("most likely stroke orders");
+        let mut seen = std::collections::BTreeSet::new();
+        let page_items: Vec<&Item> = test
+            .iter()
+            .copied()
+            .filter(|i| seen.insert(i.character))
+            .collect();
+        let predicted: Vec<Option<Vec<u8>>> = page_items
+            .par_iter()
+            .map(|i| most_likely(i, &theta, &plan))
+            .collect();
+        spinner.finish_and_clear();
+        let found = predicted.iter().filter(|p| p.is_some()).count();
+        let same_start = page_items
+            .iter()
+            .zip(&predicted)
+            .filter(|(i, p)| {
+                p.as_ref()
+                    .is_some_and(|p| p.first() == i.demo.nodes.first())
+            })
+            .count();
+
+        let mut figures = Vec::new();
+        let mut figure = |name: &str, write: &dyn Fn(&Path) -> Result<()>| {
+            let path = ctx.out_dir.join(name);
+            match write(&path) {
+                Ok(()) => figures.push(path),
+                Err(e) => ctx.log(format!("warning: figure {name} not written: {e:#}")),
+            }
+        };
+        figure("char_test_logloss.svg", &|p| {
+            loss_chart(&trained).write_svg(p, (900, 560))
+        });
+        figure("char_inference_trace.svg", &|p| {
+            trace_chart(&traces, trace_item).write_svg(p, (900, 560))
+        });
+        figure("char_stroke_order.svg", &|p| {
+            let panels: Vec<strokes::Panel<'_>> = page_items
+                .iter()
+                .zip(&predicted)
+                .map(|(i, pred)| strokes::Panel {
+                    title: i.label(),
+                    skeleton: &i.skeleton,
+                    human: &i.demo.nodes,
+                    predicted: pred.as_deref(),
+                })
+                .collect();
+            strokes::write_page(
+                p,
+                "Predicted (SoftStar-trained) vs human stroke order",
+                &panels,
+            )
+        });
+
+        let weights: serde_json::Map<String, serde_json::Value> = FEATURE_NAMES
+            .iter()
+            .zip(&theta)
+            .map(|(n, w)| ((*n).to_owned(), json!(w)))
+            .collect();
+        let json = json!({
+            "config": plan,
+            "data": dir.display().to_string(),
+            "seed": SEED,
+            "epsilon": EPSILON,
+            "theta0": theta0(),
+            "drawings": data.items.len(),
+            "skipped_drawings": data.skipped,
+            "full_split": { "train": full_sizes.0, "test": full_sizes.1 },
+            "train": train.len(),
+            "test": test.len(),
+            "epochs": plan.epochs,
+            "test_logloss": trained.iter().map(|t| (t.method.to_owned(), json!(t.test.iter().map(|e| e.mean_log_loss).collect::<Vec<_>>()))).collect::<serde_json::Map<_, _>>(),
+            "train_seconds": trained.iter().map(|t| (t.method.to_owned(), json!(t.train_seconds))).collect::<serde_json::Map<_, _>>(),
+            "training": trained,
+            "inference_trace_drawing": trace_item.label(),
+            "inference_trace": traces.iter().map(|t| (t.method.clone(), json!(t.points))).collect::<serde_json::Map<_, _>>(),
+            "inference_trace_runs": traces,
+            "softstar_mean_test_convergence_seconds": conv.mean_seconds,
+            "softstar_max_test_convergence_seconds": conv.max_seconds,
+            "softstar_test_convergence": conv,
+            "skeleton_stats": data.stats,
+            "weights": weights,
+            "interpretation": interp,
+            "stroke_order": { "letters": page_items.len(), "found": found, "same_first_node_as_human": same_start },
+            "seconds": started.elapsed().as_secs_f64(),
+        });
+        let markdown = markdown(&MarkdownInput {
+            quick: ctx.quick,
+            plan: &plan,
+            dir: &dir,
+            data: &data,
+            trained: &trained,
+            traces: &traces,
+            trace_item,
+            conv: &conv,
+            interp: &interp,
+            page: (page_items.len(), found, same_start),
+            figures: &figures,
+        });
+        Ok(ExperimentReport {
+            markdown,
+            json,
+            figures,
+        })
+    }
+}
+
+fn loss_chart(trained: &[Trained]) -> LineChart {
+    LineChart {
+        title: "Test log-loss per training epoch (thesis Fig. 5.2 left)".into(),
+        x_label: "epoch".into(),
+        y_label: "mean test log-loss (nats), evaluated by SoftStar".into(),
+        log_x: false,
+        log_y: false,
+        series: trained
+            .iter()
+            .map(|t| Series {
+                name: label_of(t.method).to_owned(),
+                #[allow(clippy::cast_precision_loss, reason = "epoch numbers")]
+                points: t
+                    .test
+                    .iter()
+                    .enumerate()
+                    .map(|(e, ev)| ((e + 1) as f64, ev.mean_log_loss))
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+fn label_of(key: &str) -> &'static str {
+    Method::ALL
+        .iter()
+        .find(|m| m.key() == key)
+        .map_or("?", |m| m.label())
+}
+
+fn trace_chart(traces: &[Trace], item: &Item) -> LineChart {
+    LineChart {
+        title: format!(
+            "Estimate of d_soft(goal) vs time on {} (thesis Fig. 5.3 left)",
+            item.label()
+        ),
+        x_label: "seconds".into(),
+        y_label: "estimate of d_soft(goal) (nats)".into(),
+        log_x: true,
+        log_y: false,
+        series: traces
+            .iter()
+            .map(|t| Series {
+                name: t.method.clone(),
+                points: t.points.iter().map(|p| (p[0], p[1])).collect(),
+            })
+            .collect(),
+    }
+}
+
+struct MarkdownInput<'a> {
+    quick: bool,
+    plan: &'a Plan,
+    dir: &'a Path,
+    data: &'a CharData,
+    trained: &'a [Trained],
+    traces: &'a [Trace],
+    trace_item: &'a Item,
+    conv: &'a Convergence,
+    interp: &'a Interpretation,
+    /// Letters on the page, paths found, same first node as the drawer.
+    page: (usize, usize, usize),
+    figures: &'a [PathBuf],
+}
+
+#[allow(
+    clippy::too_many_lines,
+    reason = "one report section, in reading order"
+)]
+fn markdown(m: &MarkdownInput<'_>) -> String {
+    let t = |k: &str| thesis_f64(&format!("/char/{k}"));
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "## Character stroke order (thesis ch. 5, Figures 5.2 and 5.3 left)\n"
+    );
+    let _ = writeln!(
+        s,
+        "Data: `{}` ({} drawings usable{}). Skeletons: |V| mean {:.2} (max {}), |E| mean {:.2} (max {}), state space median {:.2e} (max {:.2e}); thesis 'K': {} nodes, {} edges, {} million states.\n",
+        m.dir.display(),
+        m.data.items.len(),
+        if m.data.skipped.is_empty() {
+            String::new()
+        } else {
+            format!(", {} skipped: see `char.json`", m.data.skipped.len())
+        },
+        m.data.stats.mean_nodes,
+        m.data.stats.max_nodes,
+        m.data.stats.mean_edges,
+        m.data.stats.max_edges,
+        m.data.stats.median_states,
+        m.data.stats.max_states,
+        t("example_K/nodes").map_or("?".into(), fmt_num),
+        t("example_K/edges").map_or("?".into(), fmt_num),
+        t("example_K/states_millions").map_or("?".into(), fmt_num),
+    );
+    if m.quick {
+        let _ = writeln!(
+            s,
+            "**Quick mode**: {} training and {} test drawings (prefixes of the seeded 400/52 split), {} epochs, inference capped at {} in training and {} in evaluation. Not the thesis's sizes.\n",
+            m.plan.train,
+            m.plan.test,
+            m.plan.epochs,
+            fmt_seconds(m.plan.train_cap_seconds),
+            fmt_seconds(m.plan.eval_cap_seconds)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "Training: {} drawings, {} epochs, mini-batches of {}, Adagrad step {} with Nesterov momentum, theta >= 0, each inference capped at {} (examples whose inference reached no goal in time are left out of their step and counted). Test log-loss `cost(demo) + ln Z` over {} drawings, every method's weights evaluated by the same SoftStar (eps = {EPSILON} nats, cap {}).\n",
+        m.plan.train,
+        m.plan.epochs,
+        m.plan.batch_size,
+        m.plan.step_size,
+        fmt_seconds(m.plan.train_cap_seconds),
+        m.plan.test,
+        fmt_seconds(m.plan.eval_cap_seconds)
+    );
+    let _ = writeln!(
+        s,
+        "| method | test log-loss after each epoch (nats) | training time | thesis training time | skipped examples (all epochs) |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|");
+    for tr in m.trained {
+        let losses: Vec<String> = tr
+            .test
+            .iter()
+            .map(|e| {
+                if e.failed == 0 {
+                    format!("{:.2}", e.mean_log_loss)
+                } else if e.mean_log_loss.is_finite() {
+                    format!("{:.2} ({} failed)", e.mean_log_loss, e.failed)
+                } else {
+                    "none evaluated".to_owned()
+                }
+            })
+            .collect();
+        let thesis = t(&format!("train_hours_10_epochs/{}", tr.method))
+            .map_or("?".into(), |h| format!("about {} h", fmt_num(h)));
+        let _ = writeln!(
+            s,
+            "| {} | {}{} | {} | {thesis} | {} |",
+            label_of(tr.method),
+            losses.join(", "),
+            tr.error
+                .as_ref()
+                .map_or(String::new(), |e| format!(" (stopped: {e})")),
+            fmt_seconds(tr.train_seconds),
+            tr.skipped.iter().sum::<usize>()
+        );
+    }
+    let finals: Vec<(&str, f64)> = m
+        .trained
+        .iter()
+        .filter_map(|t| t.test.last().map(|e| (t.method, e.mean_log_loss)))
+        .collect();
+    if let Some(&(_, ss)) = finals.iter().find(|(k, _)| *k == "softstar") {
+        let others: Vec<String> = finals
+            .iter()
+            .filter(|(k, _)| *k != "softstar")
+            .map(|(k, v)| {
+                format!(
+                    "{} {} ({:+.2} nats)",
+                    label_of(k),
+                    if ss < *v { "is worse" } else { "is not worse" },
+                    v - ss
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "\nAfter the last epoch SoftStar's test log-loss is {ss:.2} nats; {} (thesis: SoftStar lowest).\n",
+            others.join("; ")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "Inference efficiency on {} under the SoftStar-trained weights (cap {} each; thesis Fig. 5.3 left: MCMC does not converge in {} s):\n",
+        m.trace_item.label(),
+        fmt_seconds(m.plan.trace_cap_seconds),
+        t("mcmc_fails_to_converge_after_seconds").map_or("?".into(), fmt_num)
+    );
+    let _ = writeln!(
+        s,
+        "| method | final estimate of d_soft(goal) | seconds | converged |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|");
+    for tr in m.traces {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            tr.method,
+            if tr.d_soft.is_finite() {
+                format!("{:.3}", tr.d_soft)
+            } else {
+                tr.error.clone().unwrap_or_else(|| "no goal reached".into())
+            },
+            fmt_seconds(tr.seconds),
+            if tr.converged { "yes" } else { "no" }
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nSoftStar convergence (eps = {EPSILON}) over the {} test drawings: mean {}, median {}, max {}; {} of {} converged within {} (unconverged runs count at the cap). Thesis: about {} s on average.\n",
+        m.conv.seconds.len(),
+        fmt_seconds(m.conv.mean_seconds),
+        fmt_seconds(m.conv.median_seconds),
+        fmt_seconds(m.conv.max_seconds),
+        m.conv.converged,
+        m.conv.seconds.len(),
+        fmt_seconds(m.plan.convergence_cap_seconds),
+        t("softstar_mean_test_convergence_seconds_about").map_or("?".into(), fmt_num)
+    );
+    let _ = writeln!(s, "Learned weights (SoftStar), and what they say:\n");
+    for line in &m.interp.sentences {
+        let _ = writeln!(s, "- {line}");
+    }
+    let _ = writeln!(
+        s,
+        "\nMost likely stroke orders (least-cost paths) for {} test letters: {} found within the planner's limit, {} start at the drawer's first node.\n",
+        m.page.0, m.page.1, m.page.2
+    );
+    for f in m.figures {
+        if let Some(name) = f.file_name().and_then(|n| n.to_str()) {
+            let _ = writeln!(s, "![{name}]({name})");
+        }
+    }
+    s
+}
