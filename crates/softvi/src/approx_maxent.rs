@@ -109,8 +109,9 @@
 //! [`ApproxMaxEnt::run`] (and [`InferenceEngine::infer`]) take any [`Model`] and cost weights
 //! `theta`, and return an [`Inference`]: `log_partition = -V(start)`; `bound = +inf` (no
 //! guarantee); `converged` (see below); `expected_features` from the forward pass (when
-//! [`expected_features`](ApproxMaxEntParams::expected_features) is set; `None` if the time
-//! limit ran out before any forward path reached a goal); `states` empty (the table holds
+//! [`expected_features`](ApproxMaxEntParams::expected_features) is set; if the time limit
+//! ran out before any forward path reached a goal, the run fails with [`Error::TimeLimit`]);
+//! `states` empty (the table holds
 //! `h_soft` estimates only, no `d_soft`);
 //! `expanded` = distinct states backed up, `expansions` = backups; `trace` = `(seconds,
 //! -V_k(start), +inf, work)` after iteration 0 (the prior) and then at geometrically spaced
@@ -196,7 +197,8 @@ pub struct ApproxMaxEntParams {
     pub max_iterations: usize,
     /// Wall-clock limit of the backups (checked every few backups); the forward pass for the
     /// features may take up to a further 10% of it (checked every few steps). Forward paths
-    /// unfinished then are discarded; if none has reached a goal, `expected_features` is `None`.
+    /// unfinished then are discarded; if none has reached a goal, the run is an
+    /// [`Error::TimeLimit`].
     pub time_limit: Option<Duration>,
     /// Largest number of states in the value table (bounded memory); states beyond it are
     /// valued at the prior and never backed up.
@@ -373,7 +375,12 @@ impl ApproxMaxEnt {
         }
         let expected_features = if self.params.expected_features {
             run.in_forward = true;
-            run.forward()?
+            // Asked for features but none in time: an error (recoverable for a learner, which
+            // may leave the example out), not an answer without them.
+            Some(run.forward()?.ok_or(Error::TimeLimit {
+                seconds: self.params.time_limit.map_or(0.0, |t| t.as_secs_f64()),
+                what: "any forward path reached a goal (no expected feature counts)",
+            })?)
         } else {
             None
         };

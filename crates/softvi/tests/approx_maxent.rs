@@ -565,13 +565,23 @@ fn dead_ends_and_truncation_are_typed_errors() {
 #[test]
 fn time_limit_and_state_cap_are_respected() {
     let graph = FullGraph::new(20_000, 1);
-    let got = ApproxMaxEntParams {
+    let params = ApproxMaxEntParams {
         action_samples: 32,
         max_iterations: usize::MAX,
         time_limit: Some(Duration::from_millis(200)),
         max_states: 3_000,
         trajectories: 8,
         ..ApproxMaxEntParams::default()
+    };
+    // Paths under values this far from converged can take ~n steps of n evaluations each; the
+    // limit may stop the forward pass before one ends: then the run is a TimeLimit error.
+    match params.clone().validate().unwrap().infer(&graph, &[1.0]) {
+        Ok(got) => assert!(got.expected_features.unwrap()[0].is_finite()),
+        Err(e) => assert!(matches!(e, Error::TimeLimit { .. }), "{e}"),
+    }
+    let got = ApproxMaxEntParams {
+        expected_features: false,
+        ..params
     }
     .validate()
     .unwrap()
@@ -581,11 +591,6 @@ fn time_limit_and_state_cap_are_respected() {
     assert!(got.seconds < 3.0, "took {} s", got.seconds);
     assert!(got.expanded <= 3_000);
     assert!(got.log_partition.is_finite());
-    // Paths under values this far from converged can take ~n steps of n evaluations each; the
-    // limit may stop the forward pass before one ends, and then there are no features.
-    if let Some(f) = got.expected_features {
-        assert!(f[0].is_finite());
-    }
     assert!(got.trace.len() >= 2);
     for w in got.trace.windows(2) {
         assert!(w[0].seconds <= w[1].seconds && w[0].work <= w[1].work);

@@ -27,7 +27,7 @@ use softstar::SoftStarParams;
 use self::data::{CharData, Item};
 use super::{Context, Experiment, ExperimentReport};
 use crate::plot::{LineChart, Series};
-use crate::report::{fmt_num, fmt_seconds, thesis_f64};
+use crate::report::{fmt_count, fmt_seconds, thesis_f64};
 
 /// Seed of the split, the learner's shuffling and every sampling engine.
 const SEED: u64 = 20_150_502;
@@ -69,6 +69,8 @@ struct Plan {
     convergence_cap_seconds: f64,
     /// Largest number of states the most-likely-path planner may discover.
     planner_max_states: usize,
+    /// Training drawings on which each engine's expected move counts are compared at the start.
+    probe: usize,
 }
 
 impl Plan {
@@ -86,6 +88,7 @@ impl Plan {
                 trace_cap_seconds: 1.0,
                 convergence_cap_seconds: 1.0,
                 planner_max_states: 300_000,
+                probe: 8,
             }
         } else {
             Self {
@@ -100,6 +103,7 @@ impl Plan {
                 trace_cap_seconds: 30.0,
                 convergence_cap_seconds: 30.0,
                 planner_max_states: 4_000_000,
+                probe: 32,
             }
         }
     }
@@ -575,6 +579,50 @@ fn most_likely(item: &Item, theta: &[f64], plan: &Plan) -> Option<Vec<u8>> {
     actions.iter().map(|&a| u8::try_from(a).ok()).collect()
 }
 
+/// Mean edge draws and pen lifts per drawing: demonstrated (`engine = None`) or expected by
+/// `engine` under the starting weights. The gradient of each feature is `demo - expected`, so
+/// an engine that under-counts moves pushes the weights down.
+#[derive(Debug, Clone, Serialize)]
+struct MoveCounts {
+    source: &'static str,
+    draws: f64,
+    lifts: f64,
+    /// Drawings the engine returned no expected counts for.
+    failed: usize,
+}
+
+#[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
+fn move_counts<E: InferenceEngine>(
+    source: &'static str,
+    engine: Option<&E>,
+    items: &[&Item],
+) -> MoveCounts {
+    use domains_char::features::{DRAW, LIFT};
+    let theta = theta0();
+    let rows: Vec<Option<(f64, f64)>> = items
+        .par_iter()
+        .map(|item| {
+            let f: Vec<f64> = match engine {
+                None => item.example.feature_counts().to_vec(),
+                Some(e) => {
+                    e.infer(&item.example_graph(), &theta)
+                        .ok()?
+                        .expected_features?
+                }
+            };
+            Some((f[DRAW + 8], f[LIFT + 8]))
+        })
+        .collect();
+    let ok: Vec<(f64, f64)> = rows.iter().flatten().copied().collect();
+    let n = ok.len().max(1) as f64;
+    MoveCounts {
+        source,
+        draws: ok.iter().map(|r| r.0).sum::<f64>() / n,
+        lifts: ok.iter().map(|r| r.1).sum::<f64>() / n,
+        failed: rows.len() - ok.len(),
+    }
+}
+
 /// The character experiment.
 pub struct Char;
 
@@ -626,37 +674,53 @@ impl Experiment for Char {
         std::fs::create_dir_all(&checkpoints)
             .with_context(|| format!("creating {}", checkpoints.display()))?;
         let cap = Plan::cap(plan.train_cap_seconds);
+        let ss = softstar(
+            EPSILON,
+            Some(plan.softstar_max_pops),
+            10.0 * plan.train_cap_seconds,
+        )?;
+        let hvi = softvi::HeuristicViParams {
+            max_iterations: u64::MAX / 2,
+            time_limit: Some(cap),
+            seed: SEED,
+            ..softvi::HeuristicViParams::default()
+        }
+        .validate()?;
+        let amax = softvi::ApproxMaxEntParams {
+            max_iterations: usize::MAX / 2,
+            time_limit: Some(cap),
+            seed: SEED,
+            ..softvi::ApproxMaxEntParams::default()
+        }
+        .validate()?;
+
+        // What each engine's gradient sees at the start: expected draw and lift counts.
+        let probe: Vec<&Item> = train_idx
+            .iter()
+            .take(plan.probe)
+            .map(|&i| &data.items[i])
+            .collect();
+        let spinner = ctx.spinner("expected move counts at the starting weights");
+        let counts = vec![
+            move_counts("demonstrations", None::<&softstar::SoftStar>, &probe),
+            move_counts(Method::SoftStar.key(), Some(&ss), &probe),
+            move_counts(Method::HeuristicSampling.key(), Some(&hvi), &probe),
+            move_counts(Method::ApproxMaxEnt.key(), Some(&amax), &probe),
+        ];
+        spinner.finish_and_clear();
+
         let mut trained = Vec::new();
         for method in Method::ALL {
             let ckpt = checkpoints.join(format!("{}.postcard", method.key()));
             let run = match method {
                 Method::SoftStar => {
-                    let e = softstar(
-                        EPSILON,
-                        Some(plan.softstar_max_pops),
-                        10.0 * plan.train_cap_seconds,
-                    )?;
-                    train_method(ctx, method, &e, &train, &test, &eval, &plan, &ckpt)
+                    train_method(ctx, method, &ss, &train, &test, &eval, &plan, &ckpt)
                 }
                 Method::HeuristicSampling => {
-                    let e = softvi::HeuristicViParams {
-                        max_iterations: u64::MAX / 2,
-                        time_limit: Some(cap),
-                        seed: SEED,
-                        ..softvi::HeuristicViParams::default()
-                    }
-                    .validate()?;
-                    train_method(ctx, method, &e, &train, &test, &eval, &plan, &ckpt)
+                    train_method(ctx, method, &hvi, &train, &test, &eval, &plan, &ckpt)
                 }
                 Method::ApproxMaxEnt => {
-                    let e = softvi::ApproxMaxEntParams {
-                        max_iterations: usize::MAX / 2,
-                        time_limit: Some(cap),
-                        seed: SEED,
-                        ..softvi::ApproxMaxEntParams::default()
-                    }
-                    .validate()?;
-                    train_method(ctx, method, &e, &train, &test, &eval, &plan, &ckpt)
+                    train_method(ctx, method, &amax, &train, &test, &eval, &plan, &ckpt)
                 }
             };
             trained.push(run);
@@ -754,6 +818,7 @@ impl Experiment for Char {
             "softstar_max_test_convergence_seconds": conv.max_seconds,
             "softstar_test_convergence": conv,
             "skeleton_stats": data.stats,
+            "expected_moves_at_theta0": counts,
             "weights": weights,
             "interpretation": interp,
             "stroke_order": { "letters": page_items.len(), "found": found, "same_first_node_as_human": same_start },
@@ -769,6 +834,7 @@ impl Experiment for Char {
             trace_item,
             conv: &conv,
             interp: &interp,
+            counts: &counts,
             page: (page_items.len(), found, same_start),
             figures: &figures,
         });
@@ -840,6 +906,7 @@ struct MarkdownInput<'a> {
     trace_item: &'a Item,
     conv: &'a Convergence,
     interp: &'a Interpretation,
+    counts: &'a [MoveCounts],
     /// Letters on the page, paths found, same first node as the drawer.
     page: (usize, usize, usize),
     figures: &'a [PathBuf],
@@ -851,6 +918,8 @@ struct MarkdownInput<'a> {
 )]
 fn markdown(m: &MarkdownInput<'_>) -> String {
     let t = |k: &str| thesis_f64(&format!("/char/{k}"));
+    // Thesis figures are whole numbers or short decimals: print them as written.
+    let tn = |k: &str| t(k).map_or_else(|| "?".to_owned(), |v| format!("{v}"));
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -872,31 +941,28 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         m.data.stats.max_edges,
         m.data.stats.median_states,
         m.data.stats.max_states,
-        t("example_K/nodes").map_or("?".into(), fmt_num),
-        t("example_K/edges").map_or("?".into(), fmt_num),
-        t("example_K/states_millions").map_or("?".into(), fmt_num),
+        tn("example_K/nodes"),
+        tn("example_K/edges"),
+        tn("example_K/states_millions"),
     );
     if m.quick {
         let _ = writeln!(
             s,
-            "**Quick mode**: {} training and {} test drawings (prefixes of the seeded 400/52 split), {} epochs, inference capped at {} in training and {} in evaluation. Not the thesis's sizes.\n",
-            m.plan.train,
-            m.plan.test,
-            m.plan.epochs,
-            fmt_seconds(m.plan.train_cap_seconds),
-            fmt_seconds(m.plan.eval_cap_seconds)
+            "**Quick mode**: {} training and {} test drawings (prefixes of the seeded 400/52 split), {} epochs, small inference budgets. Not the thesis's sizes.\n",
+            m.plan.train, m.plan.test, m.plan.epochs,
         );
     }
     let _ = writeln!(
         s,
-        "Training: {} drawings, {} epochs, mini-batches of {}, Adagrad step {} with Nesterov momentum, theta >= 0, each inference capped at {} (examples whose inference reached no goal in time are left out of their step and counted). Test log-loss `cost(demo) + ln Z` over {} drawings, every method's weights evaluated by the same SoftStar (eps = {EPSILON} nats, cap {}).\n",
+        "Training: {} drawings, {} epochs, mini-batches of {}, Adagrad step {} with Nesterov momentum, theta >= 0. Budget of one inference: SoftStar (eps = {EPSILON} nats) {} expansions (a work cap, so its results repeat exactly), each sampling baseline {} of wall-clock time (seeded, but how far it gets depends on the machine); examples whose inference reached no goal within budget are left out of their step and counted. Test log-loss `cost(demo) + ln Z` over {} drawings: every method's weights are evaluated by the same SoftStar ({} expansions).\n",
         m.plan.train,
         m.plan.epochs,
         m.plan.batch_size,
         m.plan.step_size,
+        fmt_count(m.plan.softstar_max_pops),
         fmt_seconds(m.plan.train_cap_seconds),
         m.plan.test,
-        fmt_seconds(m.plan.eval_cap_seconds)
+        fmt_count(2 * m.plan.softstar_max_pops),
     );
     let _ = writeln!(
         s,
@@ -918,35 +984,58 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
             })
             .collect();
         let thesis = t(&format!("train_hours_10_epochs/{}", tr.method))
-            .map_or("?".into(), |h| format!("about {} h", fmt_num(h)));
+            .map_or("?".into(), |h| format!("about {h} h"));
         let _ = writeln!(
             s,
             "| {} | {}{} | {} | {thesis} | {} |",
             label_of(tr.method),
             losses.join(", "),
-            tr.error
-                .as_ref()
-                .map_or(String::new(), |e| format!(" (stopped: {e})")),
+            if tr.error.is_some() {
+                format!("; stopped after epoch {}", tr.test.len())
+            } else {
+                String::new()
+            },
             fmt_seconds(tr.train_seconds),
             tr.skipped.iter().sum::<usize>()
         );
     }
+    for tr in m.trained {
+        if let Some(e) = &tr.error {
+            let _ = writeln!(s, "\n{} stopped: {e}", label_of(tr.method));
+        }
+    }
+    // A method whose training stopped or whose weights SoftStar could not evaluate has no
+    // finite final loss: it did not reach the last epoch with usable weights.
     let finals: Vec<(&str, f64)> = m
         .trained
         .iter()
-        .filter_map(|t| t.test.last().map(|e| (t.method, e.mean_log_loss)))
+        .map(|t| {
+            let last = t
+                .test
+                .last()
+                .filter(|_| t.test.len() == m.plan.epochs)
+                .map_or(f64::NAN, |e| e.mean_log_loss);
+            (t.method, last)
+        })
         .collect();
     if let Some(&(_, ss)) = finals.iter().find(|(k, _)| *k == "softstar") {
         let others: Vec<String> = finals
             .iter()
             .filter(|(k, _)| *k != "softstar")
             .map(|(k, v)| {
-                format!(
-                    "{} {} ({:+.2} nats)",
-                    label_of(k),
-                    if ss < *v { "is worse" } else { "is not worse" },
-                    v - ss
-                )
+                if v.is_finite() {
+                    format!(
+                        "{} {} ({:+.2} nats)",
+                        label_of(k),
+                        if ss < *v { "is worse" } else { "is not worse" },
+                        v - ss
+                    )
+                } else {
+                    format!(
+                        "{} has no finite test log-loss after the last epoch",
+                        label_of(k)
+                    )
+                }
             })
             .collect();
         let _ = writeln!(
@@ -960,7 +1049,7 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         "Inference efficiency on {} under the SoftStar-trained weights (cap {} each; thesis Fig. 5.3 left: MCMC does not converge in {} s):\n",
         m.trace_item.label(),
         fmt_seconds(m.plan.trace_cap_seconds),
-        t("mcmc_fails_to_converge_after_seconds").map_or("?".into(), fmt_num)
+        tn("mcmc_fails_to_converge_after_seconds")
     );
     let _ = writeln!(
         s,
@@ -991,9 +1080,32 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         m.conv.converged,
         m.conv.seconds.len(),
         fmt_seconds(m.plan.convergence_cap_seconds),
-        t("softstar_mean_test_convergence_seconds_about").map_or("?".into(), fmt_num)
+        tn("softstar_mean_test_convergence_seconds_about")
     );
-    let _ = writeln!(s, "Learned weights (SoftStar), and what they say:\n");
+    let _ = writeln!(
+        s,
+        "Why the methods differ: mean edge draws and pen lifts per drawing at the starting weights, demonstrated and as each engine expects them within its training budget (the gradient of the draw and lift constants is `demonstrated - expected`, so an engine that under-counts pushes every cost down, towards weights with infinite `Z`):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| source | draws | lifts | drawings without an estimate |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|");
+    for c in m.counts {
+        let _ = writeln!(
+            s,
+            "| {} | {:.2} | {:.2} | {} |",
+            if c.source == "demonstrations" {
+                "demonstrations"
+            } else {
+                label_of(c.source)
+            },
+            c.draws,
+            c.lifts,
+            c.failed
+        );
+    }
+    let _ = writeln!(s, "\nLearned weights (SoftStar), and what they say:\n");
     for line in &m.interp.sentences {
         let _ = writeln!(s, "- {line}");
     }
