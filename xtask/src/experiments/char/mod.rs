@@ -58,8 +58,8 @@ struct Plan {
     /// SoftStar's work cap in training and evaluation: states popped (expanded). A work cap,
     /// not a clock, so that SoftStar's results do not change from run to run.
     softstar_max_pops: u64,
-    /// Wall-clock cap of one inference while training: the sampling baselines' budget (they
-    /// are seeded, but how far they get depends on the machine), and SoftStar's safety net.
+    /// Upper limit of a sampling baseline's wall-clock budget per training inference (they get
+    /// SoftStar's mean time per inference, up to this); a tenth of SoftStar's safety net.
     train_cap_seconds: f64,
     /// Cap of one SoftStar inference when evaluating test log-loss.
     eval_cap_seconds: f64,
@@ -673,12 +673,33 @@ impl Experiment for Char {
         let checkpoints = ctx.out_dir.join("char-checkpoints");
         std::fs::create_dir_all(&checkpoints)
             .with_context(|| format!("creating {}", checkpoints.display()))?;
-        let cap = Plan::cap(plan.train_cap_seconds);
+        let ckpt = |m: Method| checkpoints.join(format!("{}.postcard", m.key()));
         let ss = softstar(
             EPSILON,
             Some(plan.softstar_max_pops),
             10.0 * plan.train_cap_seconds,
         )?;
+        let soft = train_method(
+            ctx,
+            Method::SoftStar,
+            &ss,
+            &train,
+            &test,
+            &eval,
+            &plan,
+            &ckpt(Method::SoftStar),
+        );
+        // Equal compute: each baseline inference gets the wall-clock time a SoftStar inference
+        // took on average in training (threads x training time / inferences), at most the cap.
+        #[allow(clippy::cast_precision_loss, reason = "counts of inferences")]
+        let per_inference = soft.train_seconds * rayon::current_num_threads() as f64
+            / (soft.test.len().max(1) * train.len()) as f64;
+        let baseline_cap = per_inference.clamp(0.01, plan.train_cap_seconds);
+        ctx.log(format!(
+            "  baselines get {} per inference (SoftStar's mean in training)",
+            fmt_seconds(baseline_cap)
+        ));
+        let cap = Plan::cap(baseline_cap);
         let hvi = softvi::HeuristicViParams {
             max_iterations: u64::MAX / 2,
             time_limit: Some(cap),
@@ -709,22 +730,27 @@ impl Experiment for Char {
         ];
         spinner.finish_and_clear();
 
-        let mut trained = Vec::new();
-        for method in Method::ALL {
-            let ckpt = checkpoints.join(format!("{}.postcard", method.key()));
-            let run = match method {
-                Method::SoftStar => {
-                    train_method(ctx, method, &ss, &train, &test, &eval, &plan, &ckpt)
-                }
-                Method::HeuristicSampling => {
-                    train_method(ctx, method, &hvi, &train, &test, &eval, &plan, &ckpt)
-                }
-                Method::ApproxMaxEnt => {
-                    train_method(ctx, method, &amax, &train, &test, &eval, &plan, &ckpt)
-                }
-            };
-            trained.push(run);
-        }
+        let hvi_run = train_method(
+            ctx,
+            Method::HeuristicSampling,
+            &hvi,
+            &train,
+            &test,
+            &eval,
+            &plan,
+            &ckpt(Method::HeuristicSampling),
+        );
+        let amax_run = train_method(
+            ctx,
+            Method::ApproxMaxEnt,
+            &amax,
+            &train,
+            &test,
+            &eval,
+            &plan,
+            &ckpt(Method::ApproxMaxEnt),
+        );
+        let trained = [soft, hvi_run, amax_run];
         let theta = trained[0].theta.clone();
 
         // One seeded random test drawing for the inference-efficiency trace.
@@ -811,6 +837,7 @@ impl Experiment for Char {
             "test_logloss": trained.iter().map(|t| (t.method.to_owned(), json!(t.test.iter().map(|e| e.mean_log_loss).collect::<Vec<_>>()))).collect::<serde_json::Map<_, _>>(),
             "train_seconds": trained.iter().map(|t| (t.method.to_owned(), json!(t.train_seconds))).collect::<serde_json::Map<_, _>>(),
             "training": trained,
+            "baseline_seconds_per_inference": baseline_cap,
             "inference_trace_drawing": trace_item.label(),
             "inference_trace": traces.iter().map(|t| (t.method.clone(), json!(t.points))).collect::<serde_json::Map<_, _>>(),
             "inference_trace_runs": traces,
@@ -835,6 +862,7 @@ impl Experiment for Char {
             conv: &conv,
             interp: &interp,
             counts: &counts,
+            baseline_cap,
             page: (page_items.len(), found, same_start),
             figures: &figures,
         });
@@ -907,6 +935,8 @@ struct MarkdownInput<'a> {
     conv: &'a Convergence,
     interp: &'a Interpretation,
     counts: &'a [MoveCounts],
+    /// Wall-clock budget of one baseline inference.
+    baseline_cap: f64,
     /// Letters on the page, paths found, same first node as the drawer.
     page: (usize, usize, usize),
     figures: &'a [PathBuf],
@@ -954,13 +984,13 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
     }
     let _ = writeln!(
         s,
-        "Training: {} drawings, {} epochs, mini-batches of {}, Adagrad step {} with Nesterov momentum, theta >= 0. Budget of one inference: SoftStar (eps = {EPSILON} nats) {} expansions (a work cap, so its results repeat exactly), each sampling baseline {} of wall-clock time (seeded, but how far it gets depends on the machine); examples whose inference reached no goal within budget are left out of their step and counted. Test log-loss `cost(demo) + ln Z` over {} drawings: every method's weights are evaluated by the same SoftStar ({} expansions).\n",
+        "Training: {} drawings, {} epochs, mini-batches of {}, Adagrad step {} with Nesterov momentum, theta >= 0. Budget of one inference: SoftStar (eps = {EPSILON} nats) {} expansions (a work cap, so its results repeat exactly), each sampling baseline the wall-clock time SoftStar took per inference on average, {} (equal compute; the baselines are seeded, but how far they get depends on the machine); examples whose inference reached no goal within budget are left out of their step and counted. Test log-loss `cost(demo) + ln Z` over {} drawings: every method's weights are evaluated by the same SoftStar ({} expansions).\n",
         m.plan.train,
         m.plan.epochs,
         m.plan.batch_size,
         m.plan.step_size,
         fmt_count(m.plan.softstar_max_pops),
-        fmt_seconds(m.plan.train_cap_seconds),
+        fmt_seconds(m.baseline_cap),
         m.plan.test,
         fmt_count(2 * m.plan.softstar_max_pops),
     );
