@@ -851,6 +851,7 @@ impl Experiment for Char {
             "stroke_order": { "letters": page_items.len(), "found": found, "same_first_node_as_human": same_start },
             "seconds": started.elapsed().as_secs_f64(),
         });
+        check_json(&json)?;
         let markdown = markdown(&MarkdownInput {
             quick: ctx.quick,
             plan: &plan,
@@ -872,6 +873,56 @@ impl Experiment for Char {
             figures,
         })
     }
+}
+
+/// The keys `char.json` promises (issue 4), with the type each must have.
+const REQUIRED_KEYS: [(&str, &str); 11] = [
+    ("train", "number"),
+    ("test", "number"),
+    ("epochs", "number"),
+    ("test_logloss", "object"),
+    ("train_seconds", "object"),
+    ("inference_trace", "object"),
+    ("softstar_mean_test_convergence_seconds", "number"),
+    ("softstar_max_test_convergence_seconds", "number"),
+    ("skeleton_stats", "object"),
+    ("weights", "object"),
+    ("interpretation", "object"),
+];
+
+/// Checks that `json` has every promised key with the right type, and the nested ones.
+fn check_json(json: &serde_json::Value) -> Result<()> {
+    let kind = |v: &serde_json::Value| match v {
+        serde_json::Value::Number(_) => "number",
+        serde_json::Value::Object(_) => "object",
+        serde_json::Value::Array(_) => "array",
+        serde_json::Value::String(_) => "string",
+        serde_json::Value::Bool(_) => "bool",
+        serde_json::Value::Null => "null",
+    };
+    for (key, want) in REQUIRED_KEYS {
+        let got = json.get(key).map_or("missing", kind);
+        if got != want {
+            return Err(anyhow!("char.json: `{key}` is {got}, expected {want}"));
+        }
+    }
+    for key in ["mean_nodes", "mean_edges", "max_edges"] {
+        if json["skeleton_stats"].get(key).map_or("missing", kind) != "number" {
+            return Err(anyhow!("char.json: `skeleton_stats.{key}` is not a number"));
+        }
+    }
+    let methods = Method::ALL.map(Method::key);
+    for key in ["test_logloss", "train_seconds"] {
+        if let Some(m) = methods.iter().find(|m| json[key].get(**m).is_none()) {
+            return Err(anyhow!("char.json: `{key}` has no entry for {m}"));
+        }
+    }
+    if json["weights"].as_object().map_or(0, serde_json::Map::len) != NUM_FEATURES {
+        return Err(anyhow!(
+            "char.json: `weights` must name all {NUM_FEATURES} features"
+        ));
+    }
+    Ok(())
 }
 
 fn loss_chart(trained: &[Trained]) -> LineChart {
@@ -1150,4 +1201,91 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use domains_char::{CharDemo, Skeleton};
+
+    use super::*;
+
+    /// An 'L' skeleton and the demonstration down-then-right (a unit-test fixture for the
+    /// interpretation arithmetic, not a stand-in for Omniglot data).
+    fn item() -> Item {
+        let skeleton = Skeleton::new(
+            vec![[0.0, 1.0], [0.0, 0.0], [1.0, 0.0]],
+            vec![(0, 1), (1, 2)],
+        )
+        .expect("valid");
+        let demo = CharDemo {
+            nodes: vec![0, 1, 2],
+        };
+        let process = CharProcess::new(skeleton.clone());
+        let path = process.demonstration(&demo).expect("valid demonstration");
+        Item {
+            character: 1,
+            drawer: 1,
+            skeleton,
+            demo,
+            example: Example::new(process, path).expect("valid example"),
+        }
+    }
+
+    #[test]
+    fn interpretation_follows_the_weights() {
+        use domains_char::features::{DRAW, INITIAL, LIFT};
+        let it = item();
+        // Costs grow away from the left and the top; lifts dear; turns penalised.
+        let mut theta = vec![0.0; NUM_FEATURES];
+        theta[INITIAL] = 2.0; // distance from the left edge
+        theta[INITIAL + 3] = 3.0; // distance from the top
+        theta[DRAW + 8] = 1.0;
+        theta[LIFT + 8] = 4.0;
+        theta[DRAW] = 1.0;
+        let r = interpret(&theta, &[&it]);
+        assert!(r.sentences[0].contains("top-left") && r.sentences[0].contains("do start"));
+        assert!(r.mean_draw_cost < r.mean_lift_cost);
+        assert!(r.sentences[1].contains("are preferred"));
+        assert!(r.turn_cost[0] < r.turn_cost[1] && r.turn_cost[1] < r.turn_cost[2]);
+        assert!(r.sentences[2].contains("continuation is preferred."));
+        // The mirror image: bottom-right first, lifts cheap, reversals rewarded.
+        let mut theta = vec![0.0; NUM_FEATURES];
+        theta[INITIAL + 1] = 2.0;
+        theta[INITIAL + 2] = 3.0;
+        theta[DRAW + 8] = 4.0;
+        theta[LIFT + 8] = 0.5;
+        theta[DRAW + 4] = 1.0; // inverse turn: dear for small turns
+        let r = interpret(&theta, &[&it]);
+        assert!(r.sentences[0].contains("bottom-right") && r.sentences[0].contains("do not"));
+        assert!(r.sentences[1].contains("not preferred"));
+        assert!(r.sentences[2].contains("not preferred"));
+    }
+
+    #[test]
+    fn json_check_names_what_is_missing() {
+        let mut ok = json!({
+            "train": 400, "test": 52, "epochs": 10,
+            "test_logloss": { "softstar": [1.0], "heuristic_sampling": [2.0], "approx_maxent": [3.0] },
+            "train_seconds": { "softstar": 1.0, "heuristic_sampling": 2.0, "approx_maxent": 3.0 },
+            "inference_trace": { "SoftStar": [[0.1, 30.0]] },
+            "softstar_mean_test_convergence_seconds": 0.2,
+            "softstar_max_test_convergence_seconds": 0.9,
+            "skeleton_stats": { "mean_nodes": 17.4, "mean_edges": 16.6, "max_edges": 31 },
+            "weights": FEATURE_NAMES.iter().map(|n| ((*n).to_owned(), json!(1.0))).collect::<serde_json::Map<_, _>>(),
+            "interpretation": { "sentences": [] },
+        });
+        check_json(&ok).expect("complete");
+        ok["train_seconds"]
+            .as_object_mut()
+            .expect("object")
+            .remove("approx_maxent");
+        let err = check_json(&ok).expect_err("incomplete").to_string();
+        assert!(
+            err.contains("train_seconds") && err.contains("approx_maxent"),
+            "{err}"
+        );
+        ok["epochs"] = json!("ten");
+        let err = check_json(&ok).expect_err("wrong type").to_string();
+        assert!(err.contains("`epochs` is string"), "{err}");
+    }
 }
