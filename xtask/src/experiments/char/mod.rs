@@ -674,6 +674,8 @@ impl Experiment for Char {
         std::fs::create_dir_all(&checkpoints)
             .with_context(|| format!("creating {}", checkpoints.display()))?;
         let ckpt = |m: Method| checkpoints.join(format!("{}.postcard", m.key()));
+        // Every method starts here: epoch 0 of the loss figure.
+        let at_theta0 = evaluate(&test, &eval, &theta0());
         let ss = softstar(
             EPSILON,
             Some(plan.softstar_max_pops),
@@ -794,7 +796,7 @@ impl Experiment for Char {
             }
         };
         figure("char_test_logloss.svg", &|p| {
-            loss_chart(&trained).write_svg(p, (900, 560))
+            loss_chart(&trained, at_theta0.mean_log_loss).write_svg(p, (900, 560))
         });
         figure("char_inference_trace.svg", &|p| {
             trace_chart(&traces, trace_item).write_svg(p, (900, 560))
@@ -834,6 +836,7 @@ impl Experiment for Char {
             "train": train.len(),
             "test": test.len(),
             "epochs": plan.epochs,
+            "test_logloss_at_theta0": at_theta0.mean_log_loss,
             "test_logloss": trained.iter().map(|t| (t.method.to_owned(), json!(t.test.iter().map(|e| e.mean_log_loss).collect::<Vec<_>>()))).collect::<serde_json::Map<_, _>>(),
             "train_seconds": trained.iter().map(|t| (t.method.to_owned(), json!(t.train_seconds))).collect::<serde_json::Map<_, _>>(),
             "training": trained,
@@ -864,6 +867,7 @@ impl Experiment for Char {
             interp: &interp,
             counts: &counts,
             baseline_cap,
+            at_theta0: at_theta0.mean_log_loss,
             page: (page_items.len(), found, same_start),
             figures: &figures,
         });
@@ -925,24 +929,34 @@ fn check_json(json: &serde_json::Value) -> Result<()> {
     Ok(())
 }
 
-fn loss_chart(trained: &[Trained]) -> LineChart {
+/// Test log-loss against epochs, from the shared starting weights (epoch 0).
+fn loss_chart(trained: &[Trained], at_theta0: f64) -> LineChart {
     LineChart {
         title: "Test log-loss per training epoch (thesis Fig. 5.2 left)".into(),
-        x_label: "epoch".into(),
+        x_label: "epoch (0 = the shared starting weights)".into(),
         y_label: "mean test log-loss (nats), evaluated by SoftStar".into(),
         log_x: false,
         log_y: false,
         series: trained
             .iter()
-            .map(|t| Series {
-                name: label_of(t.method).to_owned(),
-                #[allow(clippy::cast_precision_loss, reason = "epoch numbers")]
-                points: t
-                    .test
-                    .iter()
-                    .enumerate()
-                    .map(|(e, ev)| ((e + 1) as f64, ev.mean_log_loss))
-                    .collect(),
+            .map(|t| {
+                let finite = t.test.iter().any(|ev| ev.mean_log_loss.is_finite());
+                Series {
+                    name: if finite {
+                        label_of(t.method).to_owned()
+                    } else {
+                        format!("{} (no finite test log-loss)", label_of(t.method))
+                    },
+                    #[allow(clippy::cast_precision_loss, reason = "epoch numbers")]
+                    points: std::iter::once((0.0, at_theta0))
+                        .chain(
+                            t.test
+                                .iter()
+                                .enumerate()
+                                .map(|(e, ev)| ((e + 1) as f64, ev.mean_log_loss)),
+                        )
+                        .collect(),
+                }
             })
             .collect(),
     }
@@ -988,6 +1002,8 @@ struct MarkdownInput<'a> {
     counts: &'a [MoveCounts],
     /// Wall-clock budget of one baseline inference.
     baseline_cap: f64,
+    /// Test log-loss at the starting weights.
+    at_theta0: f64,
     /// Letters on the page, paths found, same first node as the drawer.
     page: (usize, usize, usize),
     figures: &'a [PathBuf],
@@ -1044,6 +1060,11 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         fmt_seconds(m.baseline_cap),
         m.plan.test,
         fmt_count(2 * m.plan.softstar_max_pops),
+    );
+    let _ = writeln!(
+        s,
+        "Test log-loss at the shared starting weights: {:.2} nats.\n",
+        m.at_theta0
     );
     let _ = writeln!(
         s,
