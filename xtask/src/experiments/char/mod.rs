@@ -170,45 +170,58 @@ struct Evaluation {
     first_failure: Option<String>,
 }
 
-/// Test log-loss `cost(demo) + ln Z` of `theta` over `items`, with SoftStar; in parallel.
-#[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
-fn evaluate(items: &[&Item], engine: &softstar::SoftStar, theta: &[f64]) -> Evaluation {
-    let terms: Vec<std::result::Result<(f64, bool, f64), String>> = items
-        .par_iter()
-        .map(|item| {
-            let inf = engine
-                .infer(&item.example_graph(), theta)
-                .map_err(|e| format!("{}: {e}", item.label()))?;
-            let cost = ioc_core::numerics::dot(theta, item.example.feature_counts());
-            let loss = cost + inf.log_partition;
-            if loss.is_finite() {
-                Ok((loss, inf.converged, inf.bound))
-            } else {
-                Err(format!(
-                    "{}: no mass reached the goal within the work cap",
-                    item.label()
-                ))
-            }
-        })
-        .collect();
-    let ok: Vec<(f64, bool, f64)> = terms
-        .iter()
-        .filter_map(|t| t.as_ref().ok())
-        .copied()
-        .collect();
-    let first_failure = terms.iter().find_map(|t| t.as_ref().err().cloned());
-    let n = ok.len().max(1) as f64;
-    Evaluation {
-        mean_log_loss: if ok.is_empty() {
-            f64::NAN
-        } else {
-            ok.iter().map(|t| t.0).sum::<f64>() / n
-        },
-        failed: terms.len() - ok.len(),
-        unconverged: ok.iter().filter(|t| !t.1).count(),
-        mean_bound: ok.iter().map(|t| t.2).sum::<f64>() / n,
-        first_failure,
+/// One drawing's test log-loss `cost(demo) + ln Z` from SoftStar's answer, with whether it
+/// converged and its bound; or why there is none.
+type Term = std::result::Result<(f64, bool, f64), String>;
+
+fn loss_term(
+    item: &Item,
+    answer: softstar::Result<ioc_core::Inference<domains_char::CharState>>,
+    theta: &[f64],
+) -> Term {
+    let inf = answer.map_err(|e| format!("{}: {e}", item.label()))?;
+    let cost = ioc_core::numerics::dot(theta, item.example.feature_counts());
+    let loss = cost + inf.log_partition;
+    if loss.is_finite() {
+        Ok((loss, inf.converged, inf.bound))
+    } else {
+        Err(format!(
+            "{}: no mass reached the goal within the budget",
+            item.label()
+        ))
     }
+}
+
+impl Evaluation {
+    #[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
+    fn of(terms: &[Term]) -> Self {
+        let ok: Vec<(f64, bool, f64)> = terms
+            .iter()
+            .filter_map(|t| t.as_ref().ok())
+            .copied()
+            .collect();
+        let n = ok.len().max(1) as f64;
+        Self {
+            mean_log_loss: if ok.is_empty() {
+                f64::NAN
+            } else {
+                ok.iter().map(|t| t.0).sum::<f64>() / n
+            },
+            failed: terms.len() - ok.len(),
+            unconverged: ok.iter().filter(|t| !t.1).count(),
+            mean_bound: ok.iter().map(|t| t.2).sum::<f64>() / n,
+            first_failure: terms.iter().find_map(|t| t.as_ref().err().cloned()),
+        }
+    }
+}
+
+/// Test log-loss of `theta` over `items`, with SoftStar; in parallel.
+fn evaluate(items: &[&Item], engine: &softstar::SoftStar, theta: &[f64]) -> Evaluation {
+    let terms: Vec<Term> = items
+        .par_iter()
+        .map(|item| loss_term(item, engine.infer(&item.example_graph(), theta), theta))
+        .collect();
+    Evaluation::of(&terms)
 }
 
 impl Item {
@@ -429,6 +442,8 @@ fn traces(ctx: &Context, item: &Item, theta: &[f64], plan: &Plan) -> Result<Vec<
 /// times are not shared with other work).
 #[derive(Debug, Clone, Serialize)]
 struct Convergence {
+    /// The test log-loss from the same runs.
+    evaluation: Evaluation,
     seconds: Vec<f64>,
     converged: usize,
     mean_seconds: f64,
@@ -444,20 +459,24 @@ fn convergence(ctx: &Context, test: &[&Item], theta: &[f64], plan: &Plan) -> Res
         "SoftStar convergence over the test drawings",
     );
     let mut seconds = Vec::new();
-    let mut converged = 0;
+    let mut terms = Vec::new();
     for item in test {
         let started = Instant::now();
-        let ok = engine
-            .infer(&item.example_graph(), theta)
-            .is_ok_and(|inf| inf.converged);
+        let answer = engine.infer(&item.example_graph(), theta);
         seconds.push(started.elapsed().as_secs_f64());
-        converged += usize::from(ok);
+        terms.push(loss_term(item, answer, theta));
         bar.inc(1);
     }
+    let evaluation = Evaluation::of(&terms);
+    let converged = terms
+        .iter()
+        .filter(|t| t.as_ref().is_ok_and(|t| t.1))
+        .count();
     bar.finish_and_clear();
     let mut sorted = seconds.clone();
     sorted.sort_by(f64::total_cmp);
     Ok(Convergence {
+        evaluation,
         mean_seconds: seconds.iter().sum::<f64>() / seconds.len().max(1) as f64,
         max_seconds: sorted.last().copied().unwrap_or(f64::NAN),
         median_seconds: sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
@@ -762,6 +781,21 @@ impl Experiment for Char {
             .ok_or_else(|| anyhow!("no test drawing"))?;
         let traces = traces(ctx, trace_item, &theta, &plan)?;
         let conv = convergence(ctx, &test, &theta, &plan)?;
+        // The final comparison: every method's last weights by SoftStar run to its tolerance
+        // (no work cap; the convergence cap as a safety net), as SoftStar's own were above.
+        let spinner = ctx.spinner("final test log-loss of the baselines' weights");
+        let full_eval = softstar(EPSILON, None, plan.convergence_cap_seconds)?;
+        let finals: Vec<Evaluation> = trained
+            .iter()
+            .map(|t| {
+                if t.method == Method::SoftStar.key() {
+                    conv.evaluation.clone()
+                } else {
+                    evaluate(&test, &full_eval, &t.theta)
+                }
+            })
+            .collect();
+        spinner.finish_and_clear();
         let interp = interpret(&theta, &test);
 
         // The stroke-order page: the first test drawing of each character.
@@ -837,6 +871,7 @@ impl Experiment for Char {
             "test": test.len(),
             "epochs": plan.epochs,
             "test_logloss_at_theta0": at_theta0.mean_log_loss,
+            "final_test_logloss": trained.iter().zip(&finals).map(|(t, e)| (t.method.to_owned(), json!(e))).collect::<serde_json::Map<_, _>>(),
             "test_logloss": trained.iter().map(|t| (t.method.to_owned(), json!(t.test.iter().map(|e| e.mean_log_loss).collect::<Vec<_>>()))).collect::<serde_json::Map<_, _>>(),
             "train_seconds": trained.iter().map(|t| (t.method.to_owned(), json!(t.train_seconds))).collect::<serde_json::Map<_, _>>(),
             "training": trained,
@@ -868,6 +903,7 @@ impl Experiment for Char {
             counts: &counts,
             baseline_cap,
             at_theta0: at_theta0.mean_log_loss,
+            finals: &finals,
             page: (page_items.len(), found, same_start),
             figures: &figures,
         });
@@ -1004,6 +1040,8 @@ struct MarkdownInput<'a> {
     baseline_cap: f64,
     /// Test log-loss at the starting weights.
     at_theta0: f64,
+    /// Per method (in `trained` order): the final weights' test log-loss, SoftStar to eps.
+    finals: &'a [Evaluation],
     /// Letters on the page, paths found, same first node as the drawer.
     page: (usize, usize, usize),
     figures: &'a [PathBuf],
@@ -1068,10 +1106,10 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
     );
     let _ = writeln!(
         s,
-        "| method | test log-loss after each epoch (nats) | training time | thesis training time | skipped examples (all epochs) |"
+        "| method | test log-loss after each epoch (nats; budgeted SoftStar) | final weights, SoftStar to eps | training time | thesis training time | skipped examples (all epochs) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|");
-    for tr in m.trained {
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for (tr, fin) in m.trained.iter().zip(m.finals) {
         let losses: Vec<String> = tr
             .test
             .iter()
@@ -1087,9 +1125,22 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
             .collect();
         let thesis = t(&format!("train_hours_10_epochs/{}", tr.method))
             .map_or("?".into(), |h| format!("about {h} h"));
+        let fin = if fin.mean_log_loss.is_finite() {
+            format!(
+                "{:.2}{}",
+                fin.mean_log_loss,
+                if fin.failed + fin.unconverged > 0 {
+                    format!(" ({} failed, {} unconverged)", fin.failed, fin.unconverged)
+                } else {
+                    String::new()
+                }
+            )
+        } else {
+            "none evaluated".to_owned()
+        };
         let _ = writeln!(
             s,
-            "| {} | {}{} | {} | {thesis} | {} |",
+            "| {} | {}{} | {fin} | {} | {thesis} | {} |",
             label_of(tr.method),
             losses.join(", "),
             if tr.error.is_some() {
@@ -1106,19 +1157,12 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
             let _ = writeln!(s, "\n{} stopped: {e}", label_of(tr.method));
         }
     }
-    // A method whose training stopped or whose weights SoftStar could not evaluate has no
-    // finite final loss: it did not reach the last epoch with usable weights.
+    // The comparison uses the final weights evaluated to SoftStar's tolerance.
     let finals: Vec<(&str, f64)> = m
         .trained
         .iter()
-        .map(|t| {
-            let last = t
-                .test
-                .last()
-                .filter(|_| t.test.len() == m.plan.epochs)
-                .map_or(f64::NAN, |e| e.mean_log_loss);
-            (t.method, last)
-        })
+        .zip(m.finals)
+        .map(|(t, e)| (t.method, e.mean_log_loss))
         .collect();
     if let Some(&(_, ss)) = finals.iter().find(|(k, _)| *k == "softstar") {
         let others: Vec<String> = finals
