@@ -30,9 +30,9 @@ use ioc_core::{
     ActionId, CostToGoBound, Demonstration, StateSpace, Successors, Transition, TransitionFeatures,
 };
 
-pub use crate::features::NONE;
 use crate::demo::CharDemo;
 use crate::error::{Error, Result};
+pub use crate::features::NONE;
 use crate::features::{Geometry, MoveKind, NUM_FEATURES};
 use crate::heuristic::{Cache, HeuristicKind};
 use crate::skeleton::Skeleton;
@@ -240,9 +240,11 @@ impl CharProcess {
         let mut states = vec![s];
         let mut actions = Vec::with_capacity(demo.nodes.len());
         for &d in &demo.nodes {
-            s = self.step(&s, d).ok_or_else(|| Error::InvalidDemonstration {
-                what: format!("no move from {s:?} to node {d}"),
-            })?;
+            s = self
+                .step(&s, d)
+                .ok_or_else(|| Error::InvalidDemonstration {
+                    what: format!("no move from {s:?} to node {d}"),
+                })?;
             states.push(s);
             actions.push(ActionId::from(d));
         }

@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use ioc_core::StateSpace;
 
 use domains_char::{
-    Alphabet, CharDemo, CharProcess, Drawing, Skeleton, SkeletonParams, Step, StrokeMap, load_alphabet,
-    skeletonize,
+    Alphabet, CharDemo, CharProcess, Drawing, Skeleton, SkeletonParams, Step, StrokeMap,
+    load_alphabet, skeletonize,
 };
 
 fn latin() -> Option<Alphabet> {
@@ -128,7 +128,12 @@ fn every_latin_drawing_gives_a_valid_skeleton_and_demonstration() {
         let path = process.demonstration(&demo).unwrap();
         assert_eq!(path.states.len(), demo.nodes.len() + 1);
         let last = path.states.len() - 1;
-        assert!(path.states.iter().enumerate().all(|(t, x)| process.is_goal(x) == (t == last)));
+        assert!(
+            path.states
+                .iter()
+                .enumerate()
+                .all(|(t, x)| process.is_goal(x) == (t == last))
+        );
         let steps = demo.steps(&s).unwrap();
         assert!(
             matches!(steps[0], Step::Start { to } if Some(&to) == m.strokes.iter().flatten().next())

@@ -1544,16 +1544,32 @@ mod tests {
         let engine = FailsOnWidth { fail_width: 4 };
         let base = LearnerParams::new().epochs(3).batch_size(12).max_retries(0);
         // By default every failure counts: the first step has nothing to step back to.
-        let err = base.clone().validate().unwrap().fit(&examples, &engine, &[1.0; 3]);
-        assert!(matches!(err, Err(Error::LearningDiverged { .. })), "{err:?}");
+        let err = base
+            .clone()
+            .validate()
+            .unwrap()
+            .fit(&examples, &engine, &[1.0; 3]);
+        assert!(
+            matches!(err, Err(Error::LearningDiverged { .. })),
+            "{err:?}"
+        );
         // 2 of 12 is below 0.2: each step uses the 10 others, exactly as training on them alone.
         let tolerant = base.clone().max_skipped_fraction(0.2).validate().unwrap();
         let model = tolerant.fit(&examples, &engine, &[1.0; 3]).unwrap();
-        assert!(model.history.iter().all(|h| h.skipped == 2), "{:?}", model.history);
+        assert!(
+            model.history.iter().all(|h| h.skipped == 2),
+            "{:?}",
+            model.history
+        );
         let alone = base.batch_size(10).validate().unwrap();
         let reference = alone.fit(&only_good, &engine, &[1.0; 3]).unwrap();
         for (a, b) in model.theta.iter().zip(&reference.theta) {
-            assert!((a - b).abs() <= 1e-12, "{:?} vs {:?}", model.theta, reference.theta);
+            assert!(
+                (a - b).abs() <= 1e-12,
+                "{:?} vs {:?}",
+                model.theta,
+                reference.theta
+            );
         }
         // A smaller allowance is exceeded.
         let strict = LearnerParams::new()

@@ -100,7 +100,7 @@ impl Plan {
                 softstar_max_pops: 50_000,
                 train_cap_seconds: 1.0,
                 eval_cap_seconds: 2.0,
-                trace_cap_seconds: 30.0,
+                trace_cap_seconds: 20.0,
                 convergence_cap_seconds: 30.0,
                 planner_max_states: 4_000_000,
                 probe: 32,
