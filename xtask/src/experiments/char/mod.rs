@@ -97,7 +97,7 @@ impl Plan {
                 epochs: 10,
                 batch_size: 16,
                 step_size: 0.5,
-                softstar_max_pops: 50_000,
+                softstar_max_pops: 25_000,
                 train_cap_seconds: 1.0,
                 eval_cap_seconds: 2.0,
                 trace_cap_seconds: 20.0,
