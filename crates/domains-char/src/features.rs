@@ -187,7 +187,18 @@ pub struct Geometry {
     edge: Vec<u8>,
     /// `pairs[c * n + d]`.
     pairs: Vec<Pair>,
+    /// `turns[(p * n + c) * n + d]`: the turn angle of `c -> d` after `p -> c` ([`NO_TURN`]
+    /// where it does not apply), when `n^3 <=` [`MAX_TURN_TABLE`]; empty otherwise. The `atan2` behind a
+    /// turn dominated feature evaluation, which the backward pass does once per explored edge.
+    turns: Vec<f64>,
 }
+
+/// Marks "no turn" in the turn table (turn angles lie in `[0, pi]`; a sentinel rather than
+/// `NaN` keeps `Geometry: PartialEq` meaningful).
+const NO_TURN: f64 = -1.0;
+
+/// Largest `n^3` for which [`Geometry`] tabulates turn angles (8 bytes each: 16 MiB).
+const MAX_TURN_TABLE: usize = 1 << 21;
 
 impl Geometry {
     /// Tables for `skeleton`: `O(|V|^2 + |E|)` time and memory.
@@ -223,12 +234,28 @@ impl Geometry {
                 };
             }
         }
-        Self {
+        let mut geometry = Self {
             n,
             nodes,
             edge,
             pairs,
+            turns: Vec::new(),
+        };
+        if n.saturating_pow(3) <= MAX_TURN_TABLE {
+            let mut turns = vec![NO_TURN; n * n * n];
+            for p in 0..n {
+                for c in 0..n {
+                    for d in 0..n {
+                        let pair = geometry.pairs[c * n + d];
+                        if let Some((turn, _)) = geometry.compute_turn(p as u8, c as u8, &pair) {
+                            turns[(p * n + c) * n + d] = turn;
+                        }
+                    }
+                }
+            }
+            geometry.turns = turns;
         }
+        geometry
     }
 
     /// Number of nodes.
@@ -289,7 +316,7 @@ impl Geometry {
         let pair = self.pairs[usize::from(cur) * self.n + usize::from(dest)];
         let block = &mut out[base..base + MOTION_LEN];
         if pair.directed {
-            if let Some((turn, after_draw)) = self.turn(prev, cur, &pair) {
+            if let Some((turn, after_draw)) = self.turn(prev, cur, dest, &pair) {
                 let i = usize::from(!after_draw);
                 block[i] = turn;
                 block[4 + i] = inverse(turn);
@@ -319,7 +346,22 @@ impl Geometry {
     /// The turn angle between the previous move `prev -> cur` and `pair` (`cur -> dest`), and
     /// whether the previous move was an edge draw; `None` when it does not apply.
     #[inline]
-    fn turn(&self, prev: u8, cur: u8, pair: &Pair) -> Option<(f64, bool)> {
+    fn turn(&self, prev: u8, cur: u8, dest: u8, pair: &Pair) -> Option<(f64, bool)> {
+        if prev == NONE || usize::from(prev) >= self.n {
+            return None;
+        }
+        if !self.turns.is_empty() {
+            let n = self.n;
+            let turn = self.turns[(usize::from(prev) * n + usize::from(cur)) * n + usize::from(dest)];
+            #[allow(clippy::float_cmp, reason = "an exact sentinel")]
+            let none = turn == NO_TURN;
+            return (!none).then(|| (turn, self.edge(prev, cur).is_some()));
+        }
+        self.compute_turn(prev, cur, pair)
+    }
+
+    /// [`Self::turn`] without the table.
+    fn compute_turn(&self, prev: u8, cur: u8, pair: &Pair) -> Option<(f64, bool)> {
         if prev == NONE || usize::from(prev) >= self.n {
             return None;
         }
@@ -330,5 +372,34 @@ impl Geometry {
         let cross = before.ux * pair.uy - before.uy * pair.ux;
         let dot = before.ux * pair.ux + before.uy * pair.uy;
         Some((cross.abs().atan2(dot), self.edge(prev, cur).is_some()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The turn table gives bit-identical turns to computing them (`atan2`) on the fly.
+    #[test]
+    fn turn_table_is_exact() {
+        #[allow(clippy::unwrap_used, reason = "test")]
+        let skeleton = Skeleton::new(
+            vec![[0.1, 0.1], [0.9, 0.1], [0.5, 0.9], [0.5, 0.5], [0.5, 0.5], [0.2, 0.7]],
+            vec![(0, 1), (1, 2), (2, 0), (3, 4), (4, 5)],
+        )
+        .unwrap();
+        let g = Geometry::new(&skeleton);
+        assert!(!g.turns.is_empty());
+        let n = g.num_nodes() as u8;
+        for p in (0..n).chain([NONE]) {
+            for c in 0..n {
+                for d in 0..n {
+                    let pair = g.pairs[usize::from(c) * g.n + usize::from(d)];
+                    let table = g.turn(p, c, d, &pair).map(|(t, k)| (t.to_bits(), k));
+                    let direct = g.compute_turn(p, c, &pair).map(|(t, k)| (t.to_bits(), k));
+                    assert_eq!(table, direct, "{p} {c} {d}");
+                }
+            }
+        }
     }
 }

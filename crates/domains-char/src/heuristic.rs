@@ -3,9 +3,13 @@
 //! [`HeuristicKind::Admissible`]** (the default): eq. 5.1 is *not* admissible (a
 //! counterexample is in the tests), and SoftStar's error bound (Theorem 3) holds only for
 //! admissible heuristics. It is also the tighter of the two for moderate and large costs
-//! (mean gap to `h_soft` 2.7-3.9 vs 4.6-8.4 nats on small skeletons at `rho <= 0.5`, 6.4 vs 18
-//! at large costs; 12.6 vs 2.4 nats at the start of a 10-edge 'K' where exact is 30.0); eq. 5.1
-//! is tighter near divergence (`rho >= 0.9`), where it is also not admissible.
+//! (mean gap to `h_soft` 2.4-2.9 vs 4.5-8.5 nats on small skeletons at `rho <= 0.5`, 5.5 vs 18
+//! at large costs, `tests/heuristic_admissibility.rs`); eq. 5.1 is tighter near divergence
+//! (`rho >= 0.9`), where it is also not admissible. On real Omniglot skeletons at learner-like
+//! weights the remaining gap at the start is about 1 nat per edge (12 nats for 9-10 edges, 27
+//! for 15); it is dominated by pen lifts (a needed lift costs ~14-16 nats, the bound credits
+//! it with `-ln rho` less a combinatorial term, ~5-7 nats) and by turn costs (`gamma_e` takes
+//! the best previous node; the drawn stroke's turns cost 1-7 nats more on some edges).
 //!
 //! Notation: `w(p, c, d) = exp(-cost)` of the move `c -> d` after `p -> c` (features in
 //! [`crate::features`]); a state `(p, c, U)` has previous node `p`, current node `c` and
@@ -43,47 +47,68 @@
 //! is the fewest free moves (lifts or retraces) of any completion from `c` when free moves may
 //! go anywhere: with `T(U)` the fewest trails covering the uncovered subgraph
 //! (`sum over its components of max(1, odd nodes / 2)`), `L = T - 1`, plus 1 if `c` is not on it
-//! or is an even node of a component with odd nodes. If `rho < 1`, for any `phi in [rho, 1)`,
-//! `q = rho / phi`:
+//! or is an even node of a component with odd nodes. If `rho < 1`:
 //!
 //! ```text
-//! h_adm(p, c, U) = -ln v(p, c) + sum_{e in U} (gamma_e - ln nu_e(U)) + k ln(1 - phi) - L(c, U) ln q
+//! h_adm(p, c, U) = -ln v(p, c) + sum_{e in U} (gamma_e - ln nu_e(U)) - ln Psi(k, L(c, U))
 //! ```
 //!
-//! maximised over `phi` in closed form (`phi = max(rho, L / (k + L))`). States right after the
-//! initial transition (`p = NONE`) and the start get one exact backup of this over their moves;
-//! goals get 0. If `rho >= 1`, non-goal states get `-inf` (admissible, but useless).
+//! where `Psi` is the least solution of `Psi(0, 0) = 1`, `Psi(0, L) = 0` for `L >= 1`, and for
+//! `k >= 1`: `Psi(k, 0) = Psi(k - 1, 0) / (1 - rho)`, `Psi(k, L) = rho Psi(k, L - 1) + Psi(k - 1, L)`
+//! (tabulated per `theta` in log space, `O(|E|^2)`). `Psi(k, L)` is the weight of placing the
+//! `L` needed free moves (each worth at most `rho`) among `k` first covers, none after the last
+//! one; roughly `C(k + L - 1, L) rho^L`. States right after the initial transition
+//! (`p = NONE`) and the start get one exact backup of this over their moves; goals get 0. If
+//! `rho >= 1`, non-goal states get `-inf` (admissible, but useless).
+//!
+//! (An earlier form used `Psi_phi(k, L) = (1 - phi)^{-k} (rho / phi)^L`, maximised over
+//! `phi in [rho, 1)`. `Psi_phi` satisfies the same recursion with `>=` and the same or larger
+//! boundary values, so by induction `Psi <= Psi_phi` for every `phi`: the table is never
+//! looser, and it is ~1 nat tighter per needed free move, e.g. 1.1 nats at the start of a
+//! 10-edge skeleton needing one lift; that cut the states a converged search expands by a
+//! third on real skeletons.)
 //!
 //! **Proof.** Write `x(s)` for the mass of all paths from `s` to a goal (`h_soft = -ln x`). `x` is
 //! the least non-negative solution of `x(goal) = 1`, `x(s) = sum_t w(s, t) x(t)` (the limit of
 //! the iterates from `x_0 = [s is a goal]`), so any `X >= 0` with `X(goal) >= 1` and
 //! `X(s) >= sum_t w(s, t) X(t)` at non-goals bounds `x` (induction; the map is monotone). It is
 //! enough to check this on *consistent* states, those where an edge joining `p` and `c` is
-//! covered: they include the start and are closed under moves. Fix `phi`. Take
-//! `X(p, c, U) = v(p, c) Phi(c, U) prod_{e in U} y_e(U)` with `y_e(U) = nu_e(U) g_e / (1 - phi)`,
-//! `Phi = q^L`, and `X = 1` at goals (`<= v Phi` there, as `min v = 1` and `L = 0`). Split the
-//! moves out of a consistent non-goal node state:
-//! - *free* moves keep `U` and `L(d, U) >= L(c, U) - 1` (a free move is one), so their part is at
-//!   most `prod y (M v)(p, c) q^{L(c) - 1} <= (rho / q) X = phi X`;
-//! - a first cover of `e = {c, d} in U` leads to `X(c, d, U \ e) <= v(c, d) q^{L(c, U)} prod_{U \ e} y(U)`,
-//!   because `L(d, U \ e) >= L(c, U)` (a completion from `d` extends to one from `c`),
-//!   `y_f(U \ e) <= y_f(U)` (loads only shrink) and, at a goal, `1 <= v(c, d)`. With
+//! covered: they include the start and are closed under moves. Take
+//! `X(p, c, U) = v(p, c) Psi(k, L(c, U)) prod_{e in U} nu_e(U) g_e`, and `X = 1` at goals
+//! (`<= v Psi(0, 0)` there, as `min v = 1`). `Psi` is non-increasing in `L` (induction on `k`:
+//! `Psi(k, 1) - Psi(k, 0) = Psi(k - 1, 1) - Psi(k - 1, 0)`, and for `L >= 2` the difference is
+//! `rho` times the previous one plus the row below's). Split the moves out of a consistent
+//! non-goal node state with `k = |U|`, `L = L(c, U)`:
+//! - *free* moves keep `U` and reach `L(d, U) >= max(L - 1, 0)` (a free move is one), so their
+//!   part is at most `prod (nu g) (M v)(p, c) Psi(k, max(L - 1, 0)) <= v prod (nu g) rho Psi(k, max(L - 1, 0))`;
+//! - a first cover of `e = {c, d} in U` leads to `X(c, d, U \ e) <= v(c, d) Psi(k - 1, L) prod_{U \ e} nu_f(U) g_f`,
+//!   because `L(d, U \ e) >= L` (a completion from `d` extends to one from `c`), `Psi` is
+//!   non-increasing in `L`, loads only shrink (`nu_f(U \ e) <= nu_f(U)`) and, at a goal
+//!   (`k = 1`, where `L = 0` as `c` is an end of the last edge), `1 <= v(c, d) Psi(0, 0)`. With
 //!   `w(p, c, d) v(c, d) = r_e(p, c) g_e v(p, c)` its part is at most
-//!   `X r_e(p, c) (1 - phi) / nu_e(U)` (`p = d`, which `gamma_e` leaves out, cannot occur: at a
-//!   consistent state `e` would be covered); since `nu_e(U) >= N_c(U) >= sum_{f in U at c} r_f(p, c)`,
-//!   all first covers together are at most `(1 - phi) X`.
+//!   `v prod (nu g) Psi(k - 1, L) r_e(p, c) / nu_e(U)` (`p = d`, which `gamma_e` leaves out,
+//!   cannot occur: at a consistent state `e` would be covered); since
+//!   `nu_e(U) >= N_c(U) >= sum_{f in U at c} r_f(p, c)`, all first covers together are at most
+//!   `v prod (nu g) Psi(k - 1, L)`.
 //!
-//! So `sum_t w X(t) <= X`. For `p = NONE` and the start the value is the exact backup
-//! `-ln sum_d w(s, d) X(next)`, admissible because `x(s) = sum w x(next) <= sum w X(next)`.
-//! A maximum of admissible bounds (over `phi`) is admissible. QED.
+//! So `sum_t w X(t) <= v prod (nu g) (rho Psi(k, max(L - 1, 0)) + Psi(k - 1, L)) = X`, the
+//! recursion of `Psi` (for `L = 0`: `rho Psi(k, 0) + Psi(k - 1, 0) = Psi(k, 0)`). For
+//! `p = NONE` and the start the value is the exact backup `-ln sum_d w(s, d) X(next)`,
+//! admissible because `x(s) = sum w x(next) <= sum w X(next)`. QED.
 //!
-//! Tightness: `-ln nu_e` and `k ln(1 - phi)` are what the bound pays for not knowing the order
-//! of first covers and for the free moves between them; `L ln(phi / rho)` credits the free moves
-//! every completion needs. `v` trades a tighter `rho` against the `ln v` ratios in `gamma`: each
+//! Tightness: `-ln nu_e` and `Psi(k, 0) = (1 - rho)^{-k}` are what the bound pays for not
+//! knowing the order of first covers and for the free moves between them; `-ln Psi(k, L)`
+//! credits the free moves every completion needs. `v` trades a tighter `rho` against the `ln v` ratios in `gamma`: each
 //! `theta`'s table tries `v = v_perron^beta kappa^[(p, c) is a lift state]` for a small grid of
 //! `beta` and `kappa` (`v_perron` a power-iteration estimate of `M`'s Perron vector;
-//! `kappa > 1` charges first covers after a pen lift for that lift) and keeps the one with the
-//! largest bound at the start. `rho < 1` is sufficient for a finite `Z`; `rho >= 1` does not
+//! `kappa > 1` charges first covers after a pen lift for that lift). Each candidate is an
+//! admissible bound on its own (the proof holds for any `v > 0` with `rho < 1`), so their
+//! maximum is one too: the value at the start is that of the candidate best there, and every
+//! other state takes the maximum of it and up to [`MAX_EXTRA_BOUNDS`] more, chosen per `theta`
+//! by how much they raise the bound along one greedy drawing (the candidate best at the start
+//! is often not best deeper in; on real skeletons this cut the expansions a converged search
+//! needs by 10-70%, and the mean gap over all states of a 12-node skeleton from 25 to 13.5
+//! nats). `rho < 1` is sufficient for a finite `Z`; `rho >= 1` does not
 //! prove divergence (a layer with uncovered edges lacks their draws), so near divergence the
 //! bound can be `-inf` while `Z` is finite.
 //!
@@ -91,7 +116,9 @@
 //! Per `theta`, once (cached in the process, rebuilt when `theta` changes): `O(|V|^3)` weights,
 //! up to [`PERRON_ITERATIONS`] products with `M`, and per candidate `O(|V|^3 + |E| |V| +
 //! |V| 2^deg)`; about 4 ms for 16 nodes. For `|V|^3 >` [`MAX_TABLE`] only `v = 1` is tried; nodes
-//! of degree above [`MAX_LOCAL_DEGREE`] use `N_x <= deg_U(x)`. Per state: `O(|E|)` (bit
+//! of degree above [`MAX_LOCAL_DEGREE`] use `N_x <= deg_U(x)`; choosing the extra candidates
+//! evaluates every candidate on a corridor of `~|E|` states. Per state: `O(|E|)` per selected
+//! candidate (bit
 //! iteration, union-find over the uncovered edges, fixed-size stack arrays, no allocation),
 //! plus `O(|V| |E|)` for the rare `(NONE, c, U)` states; about 0.3 us for 15 edges.
 
@@ -138,8 +165,16 @@ pub(crate) struct Table {
     /// Eq. 5.1: `sigma_e`; and their sum (the value at the start).
     sigma: Vec<f64>,
     h51_start: f64,
-    /// The admissible bound.
+    /// The admissible bound: the candidate with the largest value at the start.
     bound: Bound,
+    /// Further candidates whose maximum with `bound` is taken at every state (see
+    /// [`Table::select_extra`]).
+    extra: Vec<Bound>,
+    /// Move costs `theta . f(p, c, d)` at `[(slot(p) * (n + 1) + slot(c)) * n + d]`, where
+    /// `slot(NONE) = n` (see [`Table::cost`]): the search asks for one cost per transition, and
+    /// a lookup replaces 28 features (with an `atan2`) and a dot product. Filled by the same
+    /// function the features use, so every entry is bit-identical to the direct computation.
+    costs: Vec<f64>,
 }
 
 /// The admissible bound for one weight vector `v`.
@@ -158,6 +193,9 @@ struct Bound {
     /// first-cover load at node `x` with uncovered incident edges `mask` (empty for nodes of
     /// degree above [`MAX_LOCAL_DEGREE`], which use `ln popcount(mask)`).
     ln_load: Vec<Vec<f64>>,
+    /// `ln Psi(k, L)` at `[k * psi_width + L]` ([`psi_table`]; empty unless `bounded`).
+    ln_psi: Vec<f64>,
+    psi_width: usize,
     /// The value at the start.
     h_start: f64,
 }
@@ -177,6 +215,13 @@ const LN_KAPPAS: [f64; 12] = [
 /// Costs above this are clamped when forming free-move weights `e^{-cost}`, so that no weight
 /// underflows to 0 (a larger weight keeps `rho` an upper bound).
 const MAX_FREE_COST: f64 = 700.0;
+
+/// Most candidates [`Table::select_extra`] adds to the one best at the start (each costs
+/// `O(|E|)` table lookups per state).
+const MAX_EXTRA_BOUNDS: usize = 3;
+
+/// Least total gain (nats, summed over the corridor) for which a candidate is added.
+const MIN_EXTRA_GAIN: f64 = 0.5;
 
 /// Nodes of at most this degree get a table of first-cover loads (`2^degree` entries); above
 /// it the load is bounded by the number of uncovered incident edges.
@@ -290,7 +335,18 @@ impl Table {
             incident[usize::from(a)].push((i, b));
             incident[usize::from(b)].push((i, a));
         }
-        let cost = |p: u8, c: usize, d: usize| geometry.cost(p, c as u8, d as u8, theta);
+        let slots = n + 1;
+        let slot = |x: u8| if x == NONE { n } else { usize::from(x) };
+        let mut costs = vec![0.0; slots * slots * n];
+        for p in (0..n as u8).chain([NONE]) {
+            for c in (0..n as u8).chain([NONE]) {
+                let row = (slot(p) * slots + slot(c)) * n;
+                for d in 0..n {
+                    costs[row + d] = geometry.cost(p, c, d as u8, theta);
+                }
+            }
+        }
+        let cost = |p: u8, c: usize, d: usize| costs[(slot(p) * slots + c) * n + d];
         let mut ln_int = [0.0; 65];
         for (k, x) in ln_int.iter_mut().enumerate().skip(1) {
             *x = (k as f64).ln();
@@ -315,24 +371,53 @@ impl Table {
                 ln_v: Vec::new(),
                 ln_a: Vec::new(),
                 ln_load: Vec::new(),
+                ln_psi: Vec::new(),
+                psi_width: 0,
                 h_start: f64::NEG_INFINITY,
             },
             incident,
             local,
+            costs: Vec::new(),
+            extra: Vec::new(),
         };
 
-        table.bound = table.best_bound(&cost, geometry, theta);
+        let candidates = table.candidates(&cost, geometry, theta);
+        if let Some(best) = candidates
+            .iter()
+            .max_by(|a, b| a.h_start.total_cmp(&b.h_start))
+            .cloned()
+        {
+            table.bound = best;
+        }
+        table.extra = table.select_extra(&candidates, &cost);
+        table.costs = costs;
         table
     }
 
-    /// The admissible bound: tries the candidate weight vectors and keeps the one with the
-    /// largest value at the start.
-    fn best_bound(
+    /// The cost of the move `c -> d` after `p -> c` (`p`, `c` node ids or [`NONE`]), or `None`
+    /// when some id is out of range (the caller then computes it directly).
+    #[inline]
+    fn cost(&self, p: u8, c: u8, d: u8) -> Option<f64> {
+        let n = self.n;
+        let slot = |x: u8| {
+            if x == NONE {
+                Some(n)
+            } else {
+                (usize::from(x) < n).then_some(usize::from(x))
+            }
+        };
+        let (p, c) = (slot(p)?, slot(c)?);
+        let d = usize::from(d);
+        (d < n).then(|| self.costs[(p * (n + 1) + c) * n + d])
+    }
+
+    /// The admissible bound for every candidate weight vector (see the module docs).
+    fn candidates(
         &self,
         cost: &dyn Fn(u8, usize, usize) -> f64,
         geometry: &crate::features::Geometry,
         theta: &[f64],
-    ) -> Bound {
+    ) -> Vec<Bound> {
         let n = self.n;
         let tabulate = n.saturating_mul(n).saturating_mul(n) <= MAX_TABLE;
         let mut moves = FreeMoves {
@@ -361,7 +446,7 @@ impl Table {
         };
         let mut u = vec![0.0; n * n];
         let mut v = vec![0.0; n * n];
-        let mut best: Option<Bound> = None;
+        let mut all = Vec::with_capacity(betas.len() * kappas.len());
         for &beta in betas {
             for &ln_kappa in kappas {
                 for (i, x) in v.iter_mut().enumerate() {
@@ -372,13 +457,106 @@ impl Table {
                 }
                 moves.apply(&v, &mut u);
                 let rho = moves.ratios(&v, &u).0;
-                let bound = self.candidate(&moves, &v, rho, cost, geometry, theta);
-                if best.as_ref().is_none_or(|b| bound.h_start > b.h_start) {
-                    best = Some(bound);
-                }
+                all.push(self.candidate(&moves, &v, rho, cost, geometry, theta));
             }
         }
-        best.unwrap_or_else(|| self.bound.clone())
+        all
+    }
+
+    /// Up to [`MAX_EXTRA_BOUNDS`] candidates to take the maximum with at every state, chosen
+    /// greedily by how much they raise the bound along a *corridor*: the states of one
+    /// plausible drawing (from the cheapest first draw, always the cheapest uncovered edge at
+    /// the current node, else the cheapest move to the start of an uncovered edge). The
+    /// candidate best at the start is often not the best deeper in: on real skeletons the
+    /// maximum over all candidates needs 20-70% fewer expansions to converge, and a few
+    /// chosen ones get most of that at a fraction of the cost. Any set is sound (each
+    /// candidate is an admissible bound, and so is their maximum).
+    fn select_extra(
+        &self,
+        candidates: &[Bound],
+        cost: &dyn Fn(u8, usize, usize) -> f64,
+    ) -> Vec<Bound> {
+        if !self.bound.bounded {
+            return Vec::new();
+        }
+        let corridor = self.corridor(cost);
+        let mut best: Vec<f64> = corridor
+            .iter()
+            .map(|s| self.admissible_with(&self.bound, s))
+            .collect();
+        let candidates: Vec<&Bound> = candidates.iter().filter(|b| b.bounded).collect();
+        let values: Vec<Vec<f64>> = candidates
+            .iter()
+            .map(|b| corridor.iter().map(|s| self.admissible_with(b, s)).collect())
+            .collect();
+        let mut extra = Vec::new();
+        for _ in 0..MAX_EXTRA_BOUNDS {
+            let gain = |vals: &[f64]| -> f64 {
+                vals.iter()
+                    .zip(&best)
+                    .map(|(v, b)| (v - b).max(0.0))
+                    .filter(|g| g.is_finite())
+                    .sum()
+            };
+            let Some((i, g)) = values
+                .iter()
+                .map(|vals| gain(vals))
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+            else {
+                break;
+            };
+            if g < MIN_EXTRA_GAIN {
+                break;
+            }
+            for (b, v) in best.iter_mut().zip(&values[i]) {
+                *b = b.max(*v);
+            }
+            extra.push(candidates[i].clone());
+        }
+        extra
+    }
+
+    /// The node states (previous node set, not a goal) of one greedy drawing; see
+    /// [`Table::select_extra`]. `O(|E| (|V| + |E|))`.
+    fn corridor(&self, cost: &dyn Fn(u8, usize, usize) -> f64) -> Vec<CharState> {
+        let directed = || {
+            self.edges
+                .iter()
+                .enumerate()
+                .flat_map(|(e, &(a, b))| [(e, a, b), (e, b, a)])
+        };
+        let Some((e, a, b)) = directed().min_by(|x, y| {
+            cost(NONE, usize::from(x.1), usize::from(x.2))
+                .total_cmp(&cost(NONE, usize::from(y.1), usize::from(y.2)))
+        }) else {
+            return Vec::new();
+        };
+        let mut states = Vec::new();
+        let mut s = CharState::at(Some(a), b, 1u64 << e);
+        while s.covered & self.full != self.full {
+            states.push(s);
+            let (p, c) = (s.prev, usize::from(s.cur));
+            let here = directed()
+                .filter(|&(f, x, _)| usize::from(x) == c && s.covered >> f & 1 == 0)
+                .min_by(|x, y| cost(p, c, usize::from(x.2)).total_cmp(&cost(p, c, usize::from(y.2))));
+            if let Some((f, _, d)) = here {
+                s = CharState::at(Some(s.cur), d, s.covered | 1u64 << f);
+                continue;
+            }
+            let via = |&(_, x, y): &(usize, u8, u8)| {
+                cost(p, c, usize::from(x)) + cost(s.cur, usize::from(x), usize::from(y))
+            };
+            let Some((f, x, y)) = directed()
+                .filter(|&(f, x, _)| s.covered >> f & 1 == 0 && usize::from(x) != c)
+                .min_by(|u, w| via(u).total_cmp(&via(w)))
+            else {
+                break;
+            };
+            states.push(CharState::at(Some(s.cur), x, s.covered));
+            s = CharState::at(Some(x), y, s.covered | 1u64 << f);
+        }
+        states
     }
 
     /// The bound for weight vector `v` with Collatz–Wielandt ratio `rho`.
@@ -451,6 +629,11 @@ impl Table {
                 best.iter().map(|b| b.ln()).collect()
             })
             .collect();
+        let (ln_psi, psi_width) = if bounded {
+            psi_table(self.edges.len(), rho)
+        } else {
+            (Vec::new(), 0)
+        };
         let mut bound = Bound {
             bounded,
             rho,
@@ -458,6 +641,8 @@ impl Table {
             ln_v,
             ln_a,
             ln_load,
+            ln_psi,
+            psi_width,
             h_start: f64::NEG_INFINITY,
         };
         if bounded {
@@ -489,9 +674,18 @@ impl Table {
         h
     }
 
-    /// The admissible bound at `s`.
+    /// The admissible bound at `s`: the maximum over the selected candidates.
     fn admissible(&self, s: &CharState) -> f64 {
-        self.admissible_with(&self.bound, s)
+        let uncovered = !s.covered & self.full;
+        if uncovered == 0 || !self.bound.bounded || s.cur == NONE {
+            return self.admissible_with(&self.bound, s);
+        }
+        let info = Uncovered::new(&self.edges, &self.local, uncovered);
+        self.extra
+            .iter()
+            .fold(self.value(&self.bound, s, uncovered, &info), |h, b| {
+                h.max(self.value(b, s, uncovered, &info))
+            })
     }
 
     fn admissible_with(&self, bound: &Bound, s: &CharState) -> f64 {
@@ -506,6 +700,12 @@ impl Table {
             return bound.h_start;
         }
         let info = Uncovered::new(&self.edges, &self.local, uncovered);
+        self.value(bound, s, uncovered, &info)
+    }
+
+    /// The bound of candidate `bound` at a node state `s` with uncovered edges `uncovered`
+    /// (not empty; `bound.bounded`), given their subgraph `info`.
+    fn value(&self, bound: &Bound, s: &CharState, uncovered: u64, info: &Uncovered) -> f64 {
         let ln_load = |x: usize| {
             let table = &bound.ln_load[x];
             if table.is_empty() {
@@ -514,7 +714,7 @@ impl Table {
                 table[info.mask[x] as usize]
             }
         };
-        // -ln of the edge factors without the (1 - phi) part: gamma_e - ln nu_e(U).
+        // -ln of the edge factors nu_e(U) g_e: gamma_e - ln nu_e(U).
         let term = |e: usize| {
             let (a, b) = self.edges[e];
             bound.gamma[e] - ln_load(usize::from(a)).max(ln_load(usize::from(b)))
@@ -525,28 +725,18 @@ impl Table {
             base += term(rest.trailing_zeros() as usize);
             rest &= rest - 1;
         }
-        let k = f64::from(uncovered.count_ones());
+        let k = uncovered.count_ones() as usize;
         let c = s.cur;
-        let free_needed = f64::from(info.free_moves_needed(c));
-        let phi = phi_star(k, free_needed, bound.rho);
-        let ln_one_minus_phi = (-phi).ln_1p();
-        let ln_q = (bound.rho / phi).ln();
+        let free_needed = info.free_moves_needed(c) as usize;
         if s.prev != NONE {
-            // -ln X_phi(p, c, U), at the best phi for this state.
+            // -ln X(p, c, U).
             return base - bound.ln_v[usize::from(s.prev) * self.n + usize::from(c)]
-                + k * ln_one_minus_phi
-                - free_needed * ln_q;
+                - bound.ln_psi(k, free_needed);
         }
-        // (NONE, c, U): one exact backup of X_phi over the moves out of it, with
-        // ln y_f = -(term(f) + ln(1 - phi)) and ln X(c, d, U') <= ln v(c, d) + sum_{U'} ln y_f
-        // + L ln q (for a first cover of e, U' = U \ e and L(c, U) <= L(d, U')).
-        let ln_y = |f: usize| -(term(f) + ln_one_minus_phi);
-        let mut all = 0.0;
-        let mut rest = uncovered;
-        while rest != 0 {
-            all += ln_y(rest.trailing_zeros() as usize);
-            rest &= rest - 1;
-        }
+        // (NONE, c, U): one exact backup of X over the moves out of it, with
+        // ln X(c, d, U') <= ln v(c, d) - sum_{f in U'} term(f) + ln Psi(|U'|, L'), where for a
+        // first cover of e, U' = U \ e and L(c, U) <= L(d, U') = L' (Psi is non-increasing in
+        // L), and for a free move U' = U and L' = L(d, U).
         let c = usize::from(c);
         let mut acc = LogSumExp::new();
         for d in (0..self.n).filter(|&d| d != c) {
@@ -555,12 +745,12 @@ impl Table {
                 let mut others = 0.0;
                 let mut rest = uncovered & !(1u64 << e);
                 while rest != 0 {
-                    others += ln_y(rest.trailing_zeros() as usize);
+                    others -= term(rest.trailing_zeros() as usize);
                     rest &= rest - 1;
                 }
-                others + free_needed * ln_q
+                others + bound.ln_psi(k - 1, free_needed)
             } else {
-                all + f64::from(info.free_moves_needed(d as u8)) * ln_q
+                -base + bound.ln_psi(k, info.free_moves_needed(d as u8) as usize)
             };
             acc.add(bound.ln_a[c * self.n + d] + t);
         }
@@ -568,9 +758,36 @@ impl Table {
     }
 }
 
-/// The `phi` in `[rho, 1)` maximising `k ln(1 - phi) + L ln(phi / rho)`: `max(rho, L / (k + L))`.
-fn phi_star(k: f64, free_needed: f64, rho: f64) -> f64 {
-    (free_needed / (k + free_needed)).max(rho)
+impl Bound {
+    /// `ln Psi(k, L)` (see the module docs). `L` is at most the number of edges; a larger one
+    /// is clamped, which only lowers the bound (`Psi` is non-increasing in `L`).
+    #[inline]
+    fn ln_psi(&self, k: usize, free_needed: usize) -> f64 {
+        let l = free_needed.min(self.psi_width - 1);
+        self.ln_psi[k * self.psi_width + l]
+    }
+}
+
+/// `ln Psi(k, L)` for `k <= edges`, `L < edges + 2` (row-major, `edges + 2` per row): the least
+/// solution of `Psi(k, L) = rho Psi(k, max(L - 1, 0)) + Psi(k - 1, L)` for `k >= 1` with
+/// `Psi(0, 0) = 1`, `Psi(0, L >= 1) = 0` (see the module docs), in log space so that `rho^L`
+/// cannot underflow. `O(edges^2)`.
+fn psi_table(edges: usize, rho: f64) -> (Vec<f64>, usize) {
+    let width = edges + 2;
+    let mut ln_psi = vec![f64::NEG_INFINITY; (edges + 1) * width];
+    ln_psi[0] = 0.0;
+    let ln_rho = rho.ln();
+    // Psi(k, 0) = Psi(k - 1, 0) / (1 - rho).
+    let ln_stay = -(-rho).ln_1p();
+    for k in 1..=edges {
+        let (done, row) = ln_psi.split_at_mut(k * width);
+        let below = &done[(k - 1) * width..];
+        row[0] = below[0] + ln_stay;
+        for l in 1..width {
+            row[l] = ioc_core::numerics::log_add_exp(ln_rho + row[l - 1], below[l]);
+        }
+    }
+    (ln_psi, width)
 }
 
 /// The uncovered subgraph `G_U` of a state: node degrees, components and their odd nodes.
@@ -706,6 +923,9 @@ pub(crate) struct Cache {
 }
 
 impl Cache {
+    /// Runs `f` on the table of `theta`, building it first if the cached one is for another
+    /// `theta`. Only ever called with a valid `theta` ([`valid_theta`]), so a cached table
+    /// always belongs to one.
     fn with<R>(&self, process: &CharProcess, theta: &[f64], f: impl FnOnce(&Table) -> R) -> R {
         {
             let guard = self.slot.read().unwrap_or_else(PoisonError::into_inner);
@@ -725,6 +945,20 @@ fn valid_theta(theta: &[f64]) -> bool {
 }
 
 impl CharProcess {
+    /// The cost `theta . f` of the move `s -> d`, looked up in the per-`theta` table (built on
+    /// first use, shared with the heuristic); computed directly for an invalid `theta` or an
+    /// out-of-range key. Bit-identical to [`crate::features::Geometry::cost`] either way.
+    #[inline]
+    pub(crate) fn tabulated_cost(&self, s: &CharState, d: u8, theta: &[f64]) -> f64 {
+        let direct = || self.geometry().cost(s.prev, s.cur, d, theta);
+        if !valid_theta(theta) {
+            return direct();
+        }
+        self.cache()
+            .with(self, theta, |t| t.cost(s.prev, s.cur, d))
+            .unwrap_or_else(direct)
+    }
+
     /// The heuristic `kind` at `s` under `theta`: `0` at goals; `-inf` at non-goals when `theta`
     /// does not have 28 finite entries (and, for the admissible bound, when `rho >= 1`); never
     /// `NaN`. The admissible bound holds at every *consistent* state (an edge joining the
@@ -890,6 +1124,64 @@ mod tests {
                         expected,
                         "{edges:?} U {u:b} c {c}"
                     );
+                }
+            }
+        }
+    }
+
+    /// `Psi` is non-increasing in `L`, solves its recursion, and is never above the closed form
+    /// `(1 - phi)^{-k} (rho / phi)^L` it replaced, for any `phi in [rho, 1)`.
+    #[test]
+    fn psi_table_is_monotone_and_below_the_closed_form() {
+        for rho in [1e-9, 1e-4, 0.02, 0.3, 0.9] {
+            let edges = 12;
+            let (ln_psi, width) = psi_table(edges, rho);
+            let at = |k: usize, l: usize| ln_psi[k * width + l];
+            for k in 0..=edges {
+                for l in 1..width {
+                    assert!(at(k, l) <= at(k, l - 1), "rho {rho} k {k} L {l}");
+                }
+                for phi in [rho, 0.05, 0.2, 0.5, 0.9, 0.99].into_iter().filter(|&f| f >= rho) {
+                    for l in 0..width {
+                        let closed = -(k as f64) * (-phi).ln_1p() + l as f64 * (rho / phi).ln();
+                        assert!(at(k, l) <= closed + 1e-9, "rho {rho} phi {phi} k {k} L {l}");
+                    }
+                }
+            }
+            for k in 1..=edges {
+                let want = (ln_psi[(k - 1) * width] - (-rho).ln_1p()).exp();
+                assert!((at(k, 0).exp() - want).abs() <= 1e-12 * want);
+                for l in 1..width {
+                    let want = rho * at(k, l - 1).exp() + at(k - 1, l).exp();
+                    assert!((at(k, l).exp() - want).abs() <= 1e-9 * want.max(1e-300));
+                }
+            }
+        }
+    }
+
+    /// The tabulated move costs are bit-identical to the direct computation, for every key
+    /// including the start and out-of-range ids.
+    #[test]
+    fn tabulated_costs_are_exact() {
+        use ioc_core::TransitionFeatures;
+        let skeleton = Skeleton::new(
+            vec![[0.1, 0.1], [0.9, 0.1], [0.5, 0.9], [0.5, 0.5], [0.5, 0.5]],
+            vec![(0, 1), (1, 2), (2, 0), (3, 4)],
+        )
+        .unwrap();
+        let p = CharProcess::new(skeleton);
+        let theta: Vec<f64> = (0..NUM_FEATURES).map(|i| 0.1 + 0.37 * i as f64).collect();
+        for prev in [0, 1, 2, 3, 4, 7, NONE] {
+            for cur in [0, 1, 2, 3, 4, 7, NONE] {
+                let s = CharState {
+                    covered: 0,
+                    prev,
+                    cur,
+                };
+                for d in 0..9u8 {
+                    let direct = p.geometry().cost(prev, cur, d, &theta);
+                    let looked_up = p.cost(&s, ioc_core::ActionId::from(d), &theta);
+                    assert_eq!(direct.to_bits(), looked_up.to_bits(), "{s:?} -> {d}");
                 }
             }
         }

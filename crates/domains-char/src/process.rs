@@ -301,7 +301,8 @@ impl TransitionFeatures for CharProcess {
     }
 
     fn cost(&self, s: &CharState, action: ActionId, theta: &[f64]) -> f64 {
-        u8::try_from(action).map_or(0.0, |d| self.geometry.cost(s.prev, s.cur, d, theta))
+        // A table lookup (see `heuristic::Table`): the search asks for one cost per transition.
+        u8::try_from(action).map_or(0.0, |d| self.tabulated_cost(s, d, theta))
     }
 }
 

@@ -101,13 +101,18 @@ fn drive<D: Direction>(
     shared: Option<(&Shared, usize)>,
 ) -> Result<(Status, Stop)> {
     let mut next_clock = CLOCK_EVERY;
+    // Seconds the last round of explore-and-sweep mode took (0 before the first, and in the
+    // fixed-heuristic mode).
+    let mut last_round = 0.0;
     let mut stalled = 0;
     let mut previous_bound = f64::INFINITY;
     loop {
         let checked = search.check_due(ROUND_RATIO);
         if checked {
             if search.sweep_mode() {
+                let before = search.elapsed();
                 search.round(PUSH_SWEEPS, BACK_SWEEPS)?;
+                last_round = search.elapsed() - before;
             } else if search.refresh_due(REFRESH_RATIO) {
                 search.refresh_bounds(REFRESH_SWEEPS);
             }
@@ -159,14 +164,21 @@ fn drive<D: Direction>(
         let over_pops = cfg.max_pops.is_some_and(|m| search.pops >= m);
         // The clock is read every CLOCK_EVERY pops, and after every check (a sweep round can
         // take long on a large explored set).
-        let clock_due = search.pops >= next_clock || checked;
+        // In sweep mode a step expands up to thousands of states, so the clock is cheap
+        // next to it and is read after every step.
+        let clock_due = search.pops >= next_clock || checked || search.sweep_mode();
         if clock_due {
             next_clock = search.pops + CLOCK_EVERY;
         }
+        // The time limit covers the whole run: stop early enough for what must still follow.
+        // The next round costs ~1.25 rounds (the explored set grows by a quarter between
+        // rounds); the backward pass (layout, a few sweeps, one pass for the features) about
+        // 1.5 more (measured on character searches of 10^4-3*10^5 states).
+        let reserve = if cfg.expected_features { 3.0 } else { 1.5 } * last_round;
         let over_time = clock_due
             && cfg
                 .time_limit
-                .is_some_and(|t| search.elapsed() >= t.as_secs_f64());
+                .is_some_and(|t| search.elapsed() + reserve >= t.as_secs_f64());
         if over_pops || over_time {
             let status = search.check();
             let stop = if status.own_bound() <= cfg.epsilon {
@@ -191,11 +203,21 @@ fn finish<D: Direction>(
     // and the run is reported unconverged.
     let deadline = cfg.time_limit.map(|t| t.as_secs_f64());
     let mut cut = false;
-    if cfg.expected_features {
+    let compact = if cfg.expected_features && search.sweep_mode() {
+        let (y, late) =
+            search.finish_compact(cfg.backward_tolerance, cfg.backward_max_sweeps, deadline)?;
+        cut |= late;
+        Some(y)
+    } else {
+        None
+    };
+    if cfg.expected_features && compact.is_none() {
         cut |= search.settle_explored(cfg.backward_tolerance, cfg.backward_max_sweeps, deadline)?;
     }
     let x = search.reached();
-    let y = if cfg.expected_features {
+    let y = if let Some(y) = compact {
+        Some(y)
+    } else if cfg.expected_features {
         let (y, late) =
             search.backward_values(cfg.backward_tolerance, cfg.backward_max_sweeps, deadline)?;
         cut |= late;

@@ -82,11 +82,13 @@ where
     let finite = |m: f64| m > f64::NEG_INFINITY && m < f64::INFINITY;
     let (mut su, mut sl) = (0.0, 0.0);
     if finite(mu) || finite(ml) {
+        // Most columns are frontier states, whose `low` is `-inf`: skipping those terms saves
+        // an `exp` call each (`e^{-inf} = 0` adds nothing).
         for (w, u, l) in edges {
-            if finite(mu) {
+            if finite(mu) && u > f64::NEG_INFINITY {
                 su += w * (u - mu).exp();
             }
-            if finite(ml) {
+            if finite(ml) && l > f64::NEG_INFINITY {
                 sl += w * (l - ml).exp();
             }
         }
@@ -94,6 +96,27 @@ where
     let combine = |m: f64, sum: f64| if finite(m) { scale + m + sum.ln() } else { m };
     (combine(mu, su), combine(ml, sl))
 }
+
+/// Most never-expanded states one step pops. Expanding a state costs far more than re-popping
+/// one (successors, their heuristic values, hashing), and on flat priority landscapes (the
+/// character process after a round raises thousands of frontier states at once) a batch of
+/// width `batch_width` can hold tens of thousands of them: a single step then ran for a
+/// quarter of a second, past the time limit and past the bound check that would have stopped
+/// the search. Any batch is sound (see [`Search::step`]); this only bounds a step's latency.
+/// The cap grows with the explored set (an eighth of it), so that a step never costs more than
+/// a fraction of the search so far and steps do not become so small that the per-step bound
+/// upkeep (a round when the interior dominates the bound) swamps them.
+const MAX_FRESH_PER_STEP: usize = 1024;
+
+/// Transitions whose marginal `P(s -> t)` is below this are left out of the expected feature
+/// counts. Evaluating a transition's features is the costly part of the backward pass, and
+/// most explored transitions are negligible: on a 128,000-state character search, 635,000 of
+/// 1.8 M explored transitions have a non-zero marginal and 140,000 one above `1e-17`. The
+/// marginals left out sum to at most `1e-17` per explored transition (under `2e-11` there),
+/// so each expected count moves by at most that times the largest feature magnitude: far
+/// below the `1e-13` backward tolerance's effect on the counts of a path with tens of steps,
+/// and the `1e-6` agreement the exact tests ask for.
+const NEGLIGIBLE_MARGINAL: f64 = 1e-17;
 
 /// Edges in a dense batch above which its pushes are split over two threads.
 const PARALLEL_EDGES: u64 = 1 << 20;
@@ -341,8 +364,14 @@ impl<'d, D: Direction> Search<'d, D> {
                 usize::try_from(m.saturating_sub(self.pops)).unwrap_or(usize::MAX)
             })
             .max(1);
-        while batch.len() < cap && self.heap.peek_priority().is_some_and(|p| p >= floor) {
+        let mut fresh = usize::from(self.edge_start[first as usize] == UNEXPANDED);
+        let max_fresh = MAX_FRESH_PER_STEP.max(self.expanded as usize / 8);
+        while batch.len() < cap
+            && fresh < max_fresh
+            && self.heap.peek_priority().is_some_and(|p| p >= floor)
+        {
             let (_, id) = self.heap.pop().expect("peeked");
+            fresh += usize::from(self.edge_start[id as usize] == UNEXPANDED);
             batch.push((id, f64::NEG_INFINITY));
         }
         let outcome = self.push_batch(&mut batch);
@@ -637,7 +666,15 @@ impl<'d, D: Direction> Search<'d, D> {
         // Width of the bound held by expanded (interior) and unexpanded (frontier) states.
         let mut interior = ioc_core::numerics::LogSumExp::new();
         let mut frontier = ioc_core::numerics::LogSumExp::new();
+        // Unexpanded states without a lower bound (nearly all of the frontier): their gap is
+        // exactly `-h_hat` (see `gap`), so their upper and width terms coincide and they add
+        // no lower-bound mass; summed once, they cost one `exp` each instead of three.
+        let mut plain = ioc_core::numerics::LogSumExp::new();
         let mut add = |i: usize| {
+            if self.h_low[i] == f64::NEG_INFINITY && self.edge_start[i] == UNEXPANDED {
+                plain.add(self.resid[i] - self.h_hat[i]);
+                return;
+            }
             upper.add(self.resid[i] - self.h_hat[i]);
             let width = if self.edge_start[i] == UNEXPANDED {
                 &mut frontier
@@ -659,8 +696,10 @@ impl<'d, D: Direction> Search<'d, D> {
         } else {
             self.heap.iter().for_each(|(_, id)| add(id as usize));
         }
-        let (interior_width, frontier_width) = (interior.value(), frontier.value());
-        self.log_r = upper.value();
+        let plain = plain.value();
+        let (interior_width, frontier_width) =
+            (interior.value(), log_add_exp(frontier.value(), plain));
+        self.log_r = log_add_exp(upper.value(), plain);
         self.log_low = low.value();
         self.interior_dominates = self.sweep_mode && interior_width > frontier_width;
         let status = self.status();
@@ -859,7 +898,8 @@ impl<'d, D: Direction> Search<'d, D> {
     }
 
     /// Expected feature counts (eq. 4.4 and 4.9) from reached masses `x` and backward values
-    /// `y`, normalised by the explored-subgraph partition function `y(source)`.
+    /// `y`, normalised by the explored-subgraph partition function `y(source)`. Transitions
+    /// with a marginal below [`NEGLIGIBLE_MARGINAL`] are skipped (see there).
     pub fn expected_features(&self, x: &[f64], y: &[f64]) -> Vec<f64> {
         let k = self.dir.num_features();
         let mut total = vec![0.0; k];
@@ -875,7 +915,7 @@ impl<'d, D: Direction> Search<'d, D> {
             for e in lo..lo + self.edge_len[i] as usize {
                 let t = self.e_target[e] as usize;
                 let p = (x[i] + self.log_weight(i, e) + y[t] - log_z).exp();
-                if p == 0.0 || !p.is_finite() {
+                if p < NEGLIGIBLE_MARGINAL || !p.is_finite() {
                     continue;
                 }
                 let tr = Transition {

@@ -18,6 +18,9 @@ const NONE: u32 = u32::MAX;
 /// values stay far from overflow.
 const REANCHOR: f64 = 300.0;
 
+/// See [`Search::push_rounds`].
+const ROUND_PUSH_TOL: f64 = 1e-3;
+
 /// Buffers of one round, kept between rounds so a round allocates nothing once warm.
 #[derive(Default)]
 pub(super) struct RoundScratch {
@@ -75,15 +78,25 @@ impl<D: Direction> Search<'_, D> {
             v.clear();
         }
         sc.target.clear();
-        for &id in &sc.pos_id {
+        let rows = sc.rows.len();
+        for (q, &id) in sc.pos_id.iter().enumerate() {
             let i = id as usize;
-            let sigma = log_add_exp(self.settled[i], self.resid[i]);
-            sc.sigma.push(sigma);
-            sc.rho.push(if self.resid[i] == f64::NEG_INFINITY {
-                0.0
+            if q < rows {
+                let sigma = log_add_exp(self.settled[i], self.resid[i]);
+                sc.sigma.push(sigma);
+                sc.rho.push(if self.resid[i] == f64::NEG_INFINITY {
+                    0.0
+                } else {
+                    (self.resid[i] - sigma).exp()
+                });
             } else {
-                (self.resid[i] - sigma).exp()
-            });
+                // Frontier and target columns only receive mass in a round: their scale is
+                // anchored by the first push (`-inf` until then) and what arrives is added to
+                // their residual in `write_back`. This keeps the layout free of transcendental
+                // functions on the frontier, which is many times larger than the explored set.
+                sc.sigma.push(f64::NEG_INFINITY);
+                sc.rho.push(0.0);
+            }
             sc.target.push(self.target[i]);
             sc.up.push(if self.target[i] && terminal {
                 0.0
@@ -106,25 +119,52 @@ impl<D: Direction> Search<'_, D> {
     pub(super) fn round_compact(&mut self, push_sweeps: usize, back_sweeps: usize) -> Result<()> {
         let mut sc = std::mem::take(&mut self.round_scratch);
         self.lay_out(&mut sc);
-        let outcome = self.push_compact(&mut sc, push_sweeps);
+        let outcome = self.push_rounds(&mut sc, push_sweeps);
         if outcome.is_ok() {
             self.back_compact(&mut sc, back_sweeps);
         }
         self.write_back(&sc);
         self.round_scratch = sc;
         self.relaxations_at_refresh = self.relaxations;
-        self.refresh_priorities();
+        // Only expanded states' bounds moved, and in sweep mode none of them is queued: the
+        // queue's priorities (frontier states, raised in `write_back`) are already current.
+        for &id in &self.order {
+            let i = id as usize;
+            self.log_gap[i] = Self::gap(self.h_hat[i], self.h_low[i]);
+        }
+        debug_assert!(self.sweep_mode);
         outcome
     }
 
-    fn push_compact(&mut self, sc: &mut RoundScratch, sweeps: usize) -> Result<()> {
-        let terminal = self.dir.target_is_terminal();
+    /// Up to `sweeps` push sweeps, stopping once a sweep pushed no row's residual above
+    /// [`ROUND_PUSH_TOL`]` * epsilon` of the mass that had reached it. What is left stays as
+    /// residual of expanded states, which the bound counts (so any number of sweeps is
+    /// sound); were it to matter, the interior would dominate the bound's width and the next
+    /// round would come at once. On the character process the second sweep already moves
+    /// only ~1e-6 of a row's mass and the third ~1e-12, where grids need all four.
+    fn push_rounds(&mut self, sc: &mut RoundScratch, sweeps: usize) -> Result<()> {
+        let tol = ROUND_PUSH_TOL * self.cfg.epsilon;
         for _ in 0..sweeps {
+            if self.push_compact(sc, 1)? <= tol {
+                break;
+            }
+        }
+        Ok(())
+    }
+
+    /// `sweeps` push sweeps; returns the largest residual the last sweep pushed from a row,
+    /// relative to the mass that had reached that row when the round began.
+    fn push_compact(&mut self, sc: &mut RoundScratch, sweeps: usize) -> Result<f64> {
+        let terminal = self.dir.target_is_terminal();
+        let mut worst = 0.0f64;
+        for _ in 0..sweeps {
+            worst = 0.0;
             for k in 0..sc.rows.len() {
                 let a = std::mem::replace(&mut sc.rho[k], 0.0);
                 if a == 0.0 {
                     continue;
                 }
+                worst = worst.max(a);
                 let level = sc.sigma[k] + a.ln();
                 if level > self.cfg.divergence_log_mass {
                     return Err(Error::Divergent {
@@ -171,7 +211,7 @@ impl<D: Direction> Search<'_, D> {
                 self.relaxations += (hi - lo) as u64;
             }
         }
-        Ok(())
+        Ok(worst)
     }
 
     /// Backward sweeps over the rows in reverse order: `U(s) = [s target] + sum_t A U(t)` and
@@ -218,14 +258,12 @@ impl<D: Direction> Search<'_, D> {
                     self.settled[i] = log_add_exp(self.settled[i], inflow);
                 }
             }
-            let r = if sc.rho[q] > 0.0 {
-                sigma + sc.rho[q].ln()
-            } else {
-                f64::NEG_INFINITY
-            };
-            let raised = r > self.resid[i];
-            self.resid[i] = r;
             if q < rows {
+                self.resid[i] = if sc.rho[q] > 0.0 {
+                    sigma + sc.rho[q].ln()
+                } else {
+                    f64::NEG_INFINITY
+                };
                 let backed_up = -sc.up[q];
                 if backed_up > self.h_hat[i] {
                     self.h_hat[i] = backed_up;
@@ -233,9 +271,132 @@ impl<D: Direction> Search<'_, D> {
                 if sc.low[q] > self.h_low[i] {
                     self.h_low[i] = sc.low[q];
                 }
-            } else if raised && self.edge_start[i] == UNEXPANDED {
-                self.heap.push_or_increase(id, r + self.log_gap[i]);
+            } else if sc.rho[q] > 0.0 {
+                // A column's `rho` is only what this round pushed to it (see `lay_out`).
+                let r = log_add_exp(self.resid[i], sigma + sc.rho[q].ln());
+                self.resid[i] = r;
+                if self.edge_start[i] == UNEXPANDED {
+                    self.heap.push_or_increase(id, r + self.log_gap[i]);
+                }
             }
         }
+    }
+}
+
+impl<D: Direction> Search<'_, D> {
+    /// The backward pass of explore-and-sweep mode, on the compact layout in linear space:
+    /// what [`Search::settle_explored`] and [`Search::backward_values`] compute (and to the
+    /// same tolerances), at one `exp` and a multiply-add per edge instead of a log-add-exp.
+    ///
+    /// 1. Push sweeps until no row pushes more than `tol` of the mass that had reached it
+    ///    (relative to the mass at the start of the pass, which is at most the mass reached
+    ///    when it is pushed, so this is at least as strict as `settle_explored`'s test).
+    /// 2. `ln Y`, the mass of target paths through explored states (targets 1, unexpanded
+    ///    states 0), by sweeps in reverse order until no value moves by more than `tol` nats.
+    ///    This is the recursion of the lower bound `h_low`, whose values are the masses of
+    ///    subsets of those paths (so at most `Y`): starting from them instead of from 0 gives
+    ///    the same least fixed point in fewer sweeps.
+    ///
+    /// Returns `ln Y` per state id and whether `deadline` cut either stage short (at least one
+    /// sweep of each runs).
+    pub(crate) fn finish_compact(
+        &mut self,
+        tol: f64,
+        max_sweeps: usize,
+        deadline: Option<f64>,
+    ) -> Result<(Vec<f64>, bool)> {
+        // States expanded since the last round sit at the end of `order`; re-sorting by reached
+        // mass lets the push sweep follow the mass and the reverse sweeps the goal values.
+        self.order_by_reached_mass();
+        let mut sc = std::mem::take(&mut self.round_scratch);
+        self.lay_out(&mut sc);
+        let outcome = self.finish_sweeps(&mut sc, tol, max_sweeps, deadline);
+        self.write_back(&sc);
+        let y = outcome.map(|cut| {
+            let mut y: Vec<f64> = self
+                .target
+                .iter()
+                .map(|&t| if t { 0.0 } else { f64::NEG_INFINITY })
+                .collect();
+            for (q, &id) in sc.pos_id.iter().enumerate().take(sc.rows.len()) {
+                y[id as usize] = sc.low[q];
+            }
+            (y, cut)
+        });
+        self.round_scratch = sc;
+        y
+    }
+
+    fn finish_sweeps(
+        &mut self,
+        sc: &mut RoundScratch,
+        tol: f64,
+        max_sweeps: usize,
+        deadline: Option<f64>,
+    ) -> Result<bool> {
+        let late = |s: &Self| deadline.is_some_and(|d| s.elapsed() >= d);
+        let mut cut = false;
+        for sweep in 0.. {
+            let worst = self.push_compact(sc, 1)?;
+            if worst <= tol {
+                break;
+            }
+            if late(self) {
+                cut = true;
+                break;
+            }
+            if sweep + 1 >= max_sweeps {
+                return Err(Error::BackwardPassNotConverged {
+                    sweeps: max_sweeps,
+                    last_change: worst,
+                });
+            }
+        }
+        // Columns: targets 1 (reverse searches' targets are not terminal, so `h_low` may not
+        // say so), unexpanded states 0, as in `backward_values`.
+        for q in sc.rows.len()..sc.pos_id.len() {
+            if sc.target[q] {
+                sc.low[q] = 0.0;
+            }
+        }
+        for sweep in 0.. {
+            let mut change: f64 = 0.0;
+            for k in (0..sc.rows.len()).rev() {
+                let (lo, hi, c0) = sc.rows[k];
+                let cols = &sc.col[c0..c0 + (hi - lo)];
+                let (_, low) = row_backup(
+                    self.edge_scale[sc.pos_id[k] as usize],
+                    (lo..hi)
+                        .zip(cols)
+                        .map(|(e, &q)| (self.e_w[e], f64::NEG_INFINITY, sc.low[q as usize])),
+                );
+                let base = if sc.target[k] { 0.0 } else { f64::NEG_INFINITY };
+                let new = log_add_exp(base, low);
+                let old = sc.low[k];
+                let d = if new.to_bits() == old.to_bits() {
+                    0.0
+                } else if old == f64::NEG_INFINITY || new == f64::NEG_INFINITY {
+                    f64::INFINITY
+                } else {
+                    (new - old).abs()
+                };
+                change = change.max(d);
+                sc.low[k] = new;
+            }
+            if change <= tol {
+                break;
+            }
+            if late(self) {
+                cut = true;
+                break;
+            }
+            if sweep + 1 >= max_sweeps {
+                return Err(Error::BackwardPassNotConverged {
+                    sweeps: max_sweeps,
+                    last_change: change,
+                });
+            }
+        }
+        Ok(cut)
     }
 }
