@@ -352,7 +352,8 @@ impl Geometry {
         }
         if !self.turns.is_empty() {
             let n = self.n;
-            let turn = self.turns[(usize::from(prev) * n + usize::from(cur)) * n + usize::from(dest)];
+            let turn =
+                self.turns[(usize::from(prev) * n + usize::from(cur)) * n + usize::from(dest)];
             #[allow(clippy::float_cmp, reason = "an exact sentinel")]
             let none = turn == NO_TURN;
             return (!none).then(|| (turn, self.edge(prev, cur).is_some()));
@@ -384,7 +385,14 @@ mod tests {
     fn turn_table_is_exact() {
         #[allow(clippy::unwrap_used, reason = "test")]
         let skeleton = Skeleton::new(
-            vec![[0.1, 0.1], [0.9, 0.1], [0.5, 0.9], [0.5, 0.5], [0.5, 0.5], [0.2, 0.7]],
+            vec![
+                [0.1, 0.1],
+                [0.9, 0.1],
+                [0.5, 0.9],
+                [0.5, 0.5],
+                [0.5, 0.5],
+                [0.2, 0.7],
+            ],
             vec![(0, 1), (1, 2), (2, 0), (3, 4), (4, 5)],
         )
         .unwrap();

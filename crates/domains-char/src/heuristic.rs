@@ -487,7 +487,12 @@ impl Table {
         let candidates: Vec<&Bound> = candidates.iter().filter(|b| b.bounded).collect();
         let values: Vec<Vec<f64>> = candidates
             .iter()
-            .map(|b| corridor.iter().map(|s| self.admissible_with(b, s)).collect())
+            .map(|b| {
+                corridor
+                    .iter()
+                    .map(|s| self.admissible_with(b, s))
+                    .collect()
+            })
             .collect();
         let mut extra = Vec::new();
         for _ in 0..MAX_EXTRA_BOUNDS {
@@ -527,8 +532,11 @@ impl Table {
                 .flat_map(|(e, &(a, b))| [(e, a, b), (e, b, a)])
         };
         let Some((e, a, b)) = directed().min_by(|x, y| {
-            cost(NONE, usize::from(x.1), usize::from(x.2))
-                .total_cmp(&cost(NONE, usize::from(y.1), usize::from(y.2)))
+            cost(NONE, usize::from(x.1), usize::from(x.2)).total_cmp(&cost(
+                NONE,
+                usize::from(y.1),
+                usize::from(y.2),
+            ))
         }) else {
             return Vec::new();
         };
@@ -539,7 +547,9 @@ impl Table {
             let (p, c) = (s.prev, usize::from(s.cur));
             let here = directed()
                 .filter(|&(f, x, _)| usize::from(x) == c && s.covered >> f & 1 == 0)
-                .min_by(|x, y| cost(p, c, usize::from(x.2)).total_cmp(&cost(p, c, usize::from(y.2))));
+                .min_by(|x, y| {
+                    cost(p, c, usize::from(x.2)).total_cmp(&cost(p, c, usize::from(y.2)))
+                });
             if let Some((f, _, d)) = here {
                 s = CharState::at(Some(s.cur), d, s.covered | 1u64 << f);
                 continue;
@@ -730,7 +740,8 @@ impl Table {
         let free_needed = info.free_moves_needed(c) as usize;
         if s.prev != NONE {
             // -ln X(p, c, U).
-            return base - bound.ln_v[usize::from(s.prev) * self.n + usize::from(c)]
+            return base
+                - bound.ln_v[usize::from(s.prev) * self.n + usize::from(c)]
                 - bound.ln_psi(k, free_needed);
         }
         // (NONE, c, U): one exact backup of X over the moves out of it, with
@@ -1141,7 +1152,10 @@ mod tests {
                 for l in 1..width {
                     assert!(at(k, l) <= at(k, l - 1), "rho {rho} k {k} L {l}");
                 }
-                for phi in [rho, 0.05, 0.2, 0.5, 0.9, 0.99].into_iter().filter(|&f| f >= rho) {
+                for phi in [rho, 0.05, 0.2, 0.5, 0.9, 0.99]
+                    .into_iter()
+                    .filter(|&f| f >= rho)
+                {
                     for l in 0..width {
                         let closed = -(k as f64) * (-phi).ln_1p() + l as f64 * (rho / phi).ln();
                         assert!(at(k, l) <= closed + 1e-9, "rho {rho} phi {phi} k {k} L {l}");
