@@ -157,8 +157,12 @@ fn softstar(eps: f64, max_pops: Option<u64>, cap: f64) -> Result<softstar::SoftS
 /// Test log-loss of one weight vector, evaluated by SoftStar.
 #[derive(Debug, Clone, Serialize)]
 struct Evaluation {
-    /// Mean `-ln P(demo)` over the test drawings SoftStar could evaluate.
+    /// Mean `-ln P(demo)` over the test drawings SoftStar could evaluate: SoftStar's estimate,
+    /// which is a lower bound (`ln Z >= lower`; each drawing's loss is also at least 0).
     mean_log_loss: f64,
+    /// The certified upper end: the mean of each drawing's `loss + bound` (`inf` if any
+    /// evaluated drawing has no bound).
+    mean_log_loss_upper: f64,
     /// Drawings SoftStar could not evaluate within the cap (no mass reached the goal).
     failed: usize,
     /// Drawings where SoftStar stopped at the cap before its tolerance.
@@ -170,8 +174,9 @@ struct Evaluation {
     first_failure: Option<String>,
 }
 
-/// One drawing's test log-loss `cost(demo) + ln Z` from SoftStar's answer, with whether it
-/// converged and its bound; or why there is none.
+/// One drawing's test log-loss `cost(demo) + ln Z` from SoftStar's answer: the lower end
+/// (SoftStar's estimate is a lower bound on `ln Z`, and a log-loss is never negative), whether
+/// it converged, and the upper end (lower + bound); or why there is none.
 type Term = std::result::Result<(f64, bool, f64), String>;
 
 fn loss_term(
@@ -183,7 +188,7 @@ fn loss_term(
     let cost = ioc_core::numerics::dot(theta, item.example.feature_counts());
     let loss = cost + inf.log_partition;
     if loss.is_finite() {
-        Ok((loss, inf.converged, inf.bound))
+        Ok((loss.max(0.0), inf.converged, loss + inf.bound))
     } else {
         Err(format!(
             "{}: no mass reached the goal within the budget",
@@ -208,8 +213,13 @@ impl Evaluation {
                 ok.iter().map(|t| t.0).sum::<f64>() / n
             },
             failed: terms.len() - ok.len(),
+            mean_log_loss_upper: if ok.is_empty() {
+                f64::NAN
+            } else {
+                ok.iter().map(|t| t.2).sum::<f64>() / n
+            },
             unconverged: ok.iter().filter(|t| !t.1).count(),
-            mean_bound: ok.iter().map(|t| t.2).sum::<f64>() / n,
+            mean_bound: ok.iter().map(|t| t.2 - t.0).sum::<f64>() / n,
             first_failure: terms.iter().find_map(|t| t.as_ref().err().cloned()),
         }
     }
@@ -998,6 +1008,21 @@ fn loss_chart(trained: &[Trained], at_theta0: f64) -> LineChart {
     }
 }
 
+/// `"[lower, upper] nats"` of an evaluation, with how many drawings it could not evaluate.
+fn interval(e: &Evaluation) -> String {
+    let upper = if e.mean_log_loss_upper.is_finite() {
+        format!("{:.2}", e.mean_log_loss_upper)
+    } else {
+        "inf".to_owned()
+    };
+    let failed = if e.failed > 0 {
+        format!(", {} not evaluated", e.failed)
+    } else {
+        String::new()
+    };
+    format!("[{:.2}, {upper}] nats{failed}", e.mean_log_loss)
+}
+
 fn label_of(key: &str) -> &'static str {
     Method::ALL
         .iter()
@@ -1127,10 +1152,10 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
             .map_or("?".into(), |h| format!("about {h} h"));
         let fin = if fin.mean_log_loss.is_finite() {
             format!(
-                "{:.2}{}",
-                fin.mean_log_loss,
-                if fin.failed + fin.unconverged > 0 {
-                    format!(" ({} failed, {} unconverged)", fin.failed, fin.unconverged)
+                "{}{}",
+                interval(fin),
+                if fin.unconverged > 0 {
+                    format!(", {} unconverged", fin.unconverged)
                 } else {
                     String::new()
                 }
@@ -1157,36 +1182,40 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
             let _ = writeln!(s, "\n{} stopped: {e}", label_of(tr.method));
         }
     }
-    // The comparison uses the final weights evaluated to SoftStar's tolerance.
-    let finals: Vec<(&str, f64)> = m
+    // The comparison uses the final weights evaluated to SoftStar's tolerance, as certified
+    // intervals: a difference counts only where the intervals do not overlap.
+    if let Some(ss) = m
         .trained
         .iter()
         .zip(m.finals)
-        .map(|(t, e)| (t.method, e.mean_log_loss))
-        .collect();
-    if let Some(&(_, ss)) = finals.iter().find(|(k, _)| *k == "softstar") {
-        let others: Vec<String> = finals
+        .find(|(t, _)| t.method == Method::SoftStar.key())
+        .map(|(_, e)| e)
+    {
+        let others: Vec<String> = m
+            .trained
             .iter()
-            .filter(|(k, _)| *k != "softstar")
-            .map(|(k, v)| {
-                if v.is_finite() {
-                    format!(
-                        "{} {} ({:+.2} nats)",
-                        label_of(k),
-                        if ss < *v { "is worse" } else { "is not worse" },
-                        v - ss
-                    )
+            .zip(m.finals)
+            .filter(|(t, _)| t.method != Method::SoftStar.key())
+            .map(|(t, e)| {
+                let name = label_of(t.method);
+                if !e.mean_log_loss.is_finite() {
+                    format!("{name}: no finite test log-loss (its weights could not be evaluated)")
+                } else if ss.mean_log_loss_upper < e.mean_log_loss {
+                    format!("{name} {}: worse, certified", interval(e))
+                } else if e.mean_log_loss_upper < ss.mean_log_loss {
+                    format!("{name} {}: better, certified", interval(e))
                 } else {
                     format!(
-                        "{} has no finite test log-loss after the last epoch",
-                        label_of(k)
+                        "{name} {}: the intervals overlap, no certified difference",
+                        interval(e)
                     )
                 }
             })
             .collect();
         let _ = writeln!(
             s,
-            "\nAfter the last epoch SoftStar's test log-loss is {ss:.2} nats; {} (thesis: SoftStar lowest).\n",
+            "\nFinal weights, test log-loss by SoftStar to eps (mean over the drawings it could evaluate; lower end = SoftStar's estimate, upper end = estimate + its bound): SoftStar {}; {} (thesis: SoftStar lowest).\n",
+            interval(ss),
             others.join("; ")
         );
     }
