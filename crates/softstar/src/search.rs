@@ -61,6 +61,18 @@ impl Status {
 /// successor's `ln U` and `ln low`. Linear rows take two passes — the largest term, then one
 /// `exp` and multiply-add per edge; terms ~700 nats below the largest are dropped, a relative
 /// change below `e^{-400}` since linear weights are `>= e^{-300}`.
+/// How far a log-space value moved in a sweep: `0` when unchanged (both `-inf` included),
+/// `inf` when it appeared or vanished, else the absolute difference.
+fn log_change(old: f64, new: f64) -> f64 {
+    if new.to_bits() == old.to_bits() {
+        0.0
+    } else if old == f64::NEG_INFINITY || new == f64::NEG_INFINITY {
+        f64::INFINITY
+    } else {
+        (new - old).abs()
+    }
+}
+
 fn row_backup<I>(scale: f64, edges: I) -> (f64, f64)
 where
     I: Iterator<Item = (f64, f64, f64)> + Clone,
@@ -804,16 +816,7 @@ impl<'d, D: Direction> Search<'d, D> {
                 terms
                     .extend((lo..hi).map(|e| self.log_weight(i, e) + y[self.e_target[e] as usize]));
                 let new = log_sum_exp(&terms);
-                let old = y[i];
-                // Both -inf means no change; one -inf means the value appeared this sweep.
-                let d = if new.to_bits() == old.to_bits() {
-                    0.0
-                } else if old == f64::NEG_INFINITY || new == f64::NEG_INFINITY {
-                    f64::INFINITY
-                } else {
-                    (new - old).abs()
-                };
-                change = change.max(d);
+                change = change.max(log_change(y[i], new));
                 y[i] = new;
             }
             if change <= tol {

@@ -10,7 +10,7 @@
 //! are read in place (each row's edges are contiguous). The layout costs one pass over the
 //! edges; the sweeps then read memory almost sequentially.
 
-use super::{Direction, Error, Result, Search, UNEXPANDED, log_add_exp, row_backup};
+use super::{Direction, Error, Result, Search, UNEXPANDED, log_add_exp, log_change, row_backup};
 
 const NONE: u32 = u32::MAX;
 
@@ -335,21 +335,28 @@ impl<D: Direction> Search<'_, D> {
         deadline: Option<f64>,
     ) -> Result<bool> {
         let late = |s: &Self| deadline.is_some_and(|d| s.elapsed() >= d);
+        // After a sweep whose largest change was `change`: `Some(cut)` stops (converged, or
+        // cut by the deadline), `None` goes on; the sweep limit is an error.
+        let verdict = |s: &Self, change: f64, sweep: usize| -> Result<Option<bool>> {
+            if change <= tol {
+                Ok(Some(false))
+            } else if late(s) {
+                Ok(Some(true))
+            } else if sweep + 1 >= max_sweeps {
+                Err(Error::BackwardPassNotConverged {
+                    sweeps: max_sweeps,
+                    last_change: change,
+                })
+            } else {
+                Ok(None)
+            }
+        };
         let mut cut = false;
         for sweep in 0.. {
             let worst = self.push_compact(sc, 1)?;
-            if worst <= tol {
+            if let Some(c) = verdict(self, worst, sweep)? {
+                cut = c;
                 break;
-            }
-            if late(self) {
-                cut = true;
-                break;
-            }
-            if sweep + 1 >= max_sweeps {
-                return Err(Error::BackwardPassNotConverged {
-                    sweeps: max_sweeps,
-                    last_change: worst,
-                });
             }
         }
         // Columns: targets 1 (reverse searches' targets are not terminal, so `h_low` may not
@@ -372,29 +379,12 @@ impl<D: Direction> Search<'_, D> {
                 );
                 let base = if sc.target[k] { 0.0 } else { f64::NEG_INFINITY };
                 let new = log_add_exp(base, low);
-                let old = sc.low[k];
-                let d = if new.to_bits() == old.to_bits() {
-                    0.0
-                } else if old == f64::NEG_INFINITY || new == f64::NEG_INFINITY {
-                    f64::INFINITY
-                } else {
-                    (new - old).abs()
-                };
-                change = change.max(d);
+                change = change.max(log_change(sc.low[k], new));
                 sc.low[k] = new;
             }
-            if change <= tol {
+            if let Some(c) = verdict(self, change, sweep)? {
+                cut |= c;
                 break;
-            }
-            if late(self) {
-                cut = true;
-                break;
-            }
-            if sweep + 1 >= max_sweeps {
-                return Err(Error::BackwardPassNotConverged {
-                    sweeps: max_sweeps,
-                    last_change: change,
-                });
             }
         }
         Ok(cut)
