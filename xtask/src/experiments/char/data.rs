@@ -18,13 +18,23 @@ pub struct Item {
     pub character: u32,
     /// Drawer id.
     pub drawer: u32,
-    pub skeleton: Skeleton,
     pub demo: CharDemo,
-    /// The decision process of this drawing (each drawing has its own skeleton).
+    /// The demonstration on this drawing's own decision process (each drawing has its own
+    /// skeleton).
     pub example: Example<CharProcess>,
 }
 
 impl Item {
+    /// The drawing's decision process (the example's graph).
+    pub fn process(&self) -> &CharProcess {
+        self.example.graph()
+    }
+
+    /// The drawing's skeleton.
+    pub fn skeleton(&self) -> &Skeleton {
+        self.process().skeleton()
+    }
+
     /// `"character 11, drawer 3"`.
     pub fn label(&self) -> String {
         format!("character {:02}, drawer {}", self.character, self.drawer)
@@ -69,16 +79,15 @@ pub fn load(dir: &Path) -> Result<CharData> {
     for d in alphabet.drawings {
         let name = format!("character{:02}/{}_{:02}", d.character, d.image, d.drawer);
         let built = CharDemo::from_drawing(&d.drawing, &params).and_then(|(skeleton, _, demo)| {
-            let process = CharProcess::new(skeleton.clone());
+            let process = CharProcess::new(skeleton);
             let path = process.demonstration(&demo)?;
-            Ok((skeleton, demo, process, path))
+            Ok((demo, process, path))
         });
         match built {
-            Ok((skeleton, demo, process, path)) => match Example::new(process, path) {
+            Ok((demo, process, path)) => match Example::new(process, path) {
                 Ok(example) => items.push(Item {
                     character: d.character,
                     drawer: d.drawer,
-                    skeleton,
                     demo,
                     example,
                 }),
@@ -104,11 +113,11 @@ pub fn load(dir: &Path) -> Result<CharData> {
 )]
 fn skeleton_stats(items: &[Item]) -> SkeletonStats {
     let n = items.len() as f64;
-    let nodes: Vec<usize> = items.iter().map(|i| i.skeleton.nodes().len()).collect();
-    let edges: Vec<usize> = items.iter().map(|i| i.skeleton.edges().len()).collect();
+    let nodes: Vec<usize> = items.iter().map(|i| i.skeleton().nodes().len()).collect();
+    let edges: Vec<usize> = items.iter().map(|i| i.skeleton().edges().len()).collect();
     let mut states: Vec<f64> = items
         .iter()
-        .map(|i| i.skeleton.state_space_size())
+        .map(|i| i.skeleton().state_space_size())
         .collect();
     states.sort_by(f64::total_cmp);
     SkeletonStats {

@@ -229,16 +229,9 @@ impl Evaluation {
 fn evaluate(items: &[&Item], engine: &softstar::SoftStar, theta: &[f64]) -> Evaluation {
     let terms: Vec<Term> = items
         .par_iter()
-        .map(|item| loss_term(item, engine.infer(&item.example_graph(), theta), theta))
+        .map(|item| loss_term(item, engine.infer(item.process(), theta), theta))
         .collect();
     Evaluation::of(&terms)
-}
-
-impl Item {
-    /// The drawing's decision process (the example's graph).
-    fn example_graph(&self) -> CharProcess {
-        CharProcess::new(self.skeleton.clone())
-    }
 }
 
 /// A progress bar over the mini-batches of one method's training.
@@ -399,7 +392,7 @@ fn trace_of<E: InferenceEngine>(
 
 /// The inference-efficiency comparison (thesis Fig. 5.3 left) on `item` under `theta`.
 fn traces(ctx: &Context, item: &Item, theta: &[f64], plan: &Plan) -> Result<Vec<Trace>> {
-    let graph = item.example_graph();
+    let graph = item.process();
     let cap = Plan::cap(plan.trace_cap_seconds);
     let spinner = ctx.spinner(format!("inference trace on {}", item.label()));
     let mut out = Vec::new();
@@ -412,14 +405,14 @@ fn traces(ctx: &Context, item: &Item, theta: &[f64], plan: &Plan) -> Result<Vec<
     out.push(trace_of(
         "SoftStar",
         &base.clone().validate()?,
-        &graph,
+        graph,
         theta,
     ));
     spinner.set_message("inference trace: unguided search");
     out.push(trace_of(
         "unguided search (h = 0)",
         &base.clone().unguided().validate()?,
-        &graph,
+        graph,
         theta,
     ));
     spinner.set_message("inference trace: beam search");
@@ -432,7 +425,7 @@ fn traces(ctx: &Context, item: &Item, theta: &[f64], plan: &Plan) -> Result<Vec<
     out.push(trace_of(
         &format!("beam search (width {BEAM_WIDTH})"),
         &beam,
-        &graph,
+        graph,
         theta,
     ));
     spinner.set_message("inference trace: MCMC");
@@ -443,7 +436,7 @@ fn traces(ctx: &Context, item: &Item, theta: &[f64], plan: &Plan) -> Result<Vec<
         ..softvi::McmcParams::default()
     }
     .validate()?;
-    out.push(trace_of("reversible-jump MCMC", &mcmc, &graph, theta));
+    out.push(trace_of("reversible-jump MCMC", &mcmc, graph, theta));
     spinner.finish_and_clear();
     Ok(out)
 }
@@ -472,7 +465,7 @@ fn convergence(ctx: &Context, test: &[&Item], theta: &[f64], plan: &Plan) -> Res
     let mut terms = Vec::new();
     for item in test {
         let started = Instant::now();
-        let answer = engine.infer(&item.example_graph(), theta);
+        let answer = engine.infer(item.process(), theta);
         seconds.push(started.elapsed().as_secs_f64());
         terms.push(loss_term(item, answer, theta));
         bar.inc(1);
@@ -527,14 +520,14 @@ fn interpret(theta: &[f64], test: &[&Item]) -> Interpretation {
     ];
     let (mut draws, mut lifts) = ((0.0, 0usize), (0.0, 0usize));
     for item in test {
-        let p = item.example_graph();
+        let p = item.process();
         let g = p.geometry();
         let n = u8::try_from(p.num_nodes()).unwrap_or(u8::MAX);
-        for &(a, b) in item.skeleton.edges() {
+        for &(a, b) in item.skeleton().edges() {
             for (prev, cur) in [(a, b), (b, a)] {
                 for dest in (0..n).filter(|&d| d != cur) {
                     let c = g.cost(prev, cur, dest, theta);
-                    if item.skeleton.edge_between(cur, dest).is_some() {
+                    if item.skeleton().edge_between(cur, dest).is_some() {
                         draws = (draws.0 + c, draws.1 + 1);
                     } else {
                         lifts = (lifts.0 + c, lifts.1 + 1);
@@ -603,8 +596,7 @@ fn interpret(theta: &[f64], test: &[&Item]) -> Interpretation {
 /// largest probability `e^{-cost} / Z`), by A* with the process's admissible heuristic; `None`
 /// if it needs more than the plan's state limit.
 fn most_likely(item: &Item, theta: &[f64], plan: &Plan) -> Option<Vec<u8>> {
-    let (actions, _) =
-        astar::least_cost_path(&item.example_graph(), theta, plan.planner_max_states)?;
+    let (actions, _) = astar::least_cost_path(item.process(), theta, plan.planner_max_states)?;
     actions.iter().map(|&a| u8::try_from(a).ok()).collect()
 }
 
@@ -633,11 +625,7 @@ fn move_counts<E: InferenceEngine>(
         .map(|item| {
             let f: Vec<f64> = match engine {
                 None => item.example.feature_counts().to_vec(),
-                Some(e) => {
-                    e.infer(&item.example_graph(), &theta)
-                        .ok()?
-                        .expected_features?
-                }
+                Some(e) => e.infer(item.process(), &theta).ok()?.expected_features?,
             };
             Some((f[DRAW + 8], f[LIFT + 8]))
         })
@@ -851,7 +839,7 @@ impl Experiment for Char {
                 .zip(&predicted)
                 .map(|(i, pred)| strokes::Panel {
                     title: i.label(),
-                    skeleton: &i.skeleton,
+                    skeleton: i.skeleton(),
                     human: &i.demo.nodes,
                     predicted: pred.as_deref(),
                 })
@@ -1314,12 +1302,11 @@ mod tests {
         let demo = CharDemo {
             nodes: vec![0, 1, 2],
         };
-        let process = CharProcess::new(skeleton.clone());
+        let process = CharProcess::new(skeleton);
         let path = process.demonstration(&demo).expect("valid demonstration");
         Item {
             character: 1,
             drawer: 1,
-            skeleton,
             demo,
             example: Example::new(process, path).expect("valid example"),
         }
