@@ -277,6 +277,7 @@ impl SoftStar {
             guided: self.guided,
         };
         let mut search = Search::new(&dir, self)?;
+        search.dive(self.dive_steps)?;
         let (status, stop) = drive(&mut search, self, None)?;
         finish(search, self, status, stop == Stop::Converged, true)
     }
@@ -326,12 +327,14 @@ impl SoftStar {
             let rev = &rev;
             let f = scope.spawn(move || {
                 let mut search = Search::new(fwd, self)?;
+                search.dive(self.dive_steps)?;
                 let out = drive(&mut search, self, Some((shared, 0)));
                 shared.done.store(true, Ordering::Relaxed);
                 out.map(|(status, stop)| (search, status, stop))
             });
             let r = scope.spawn(move || {
                 let mut search = Search::new(rev, self)?;
+                search.dive(self.dive_steps)?;
                 let out = drive(&mut search, self, Some((shared, 1)));
                 shared.done.store(true, Ordering::Relaxed);
                 out.map(|(status, stop)| (search, status, stop))

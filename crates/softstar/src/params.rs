@@ -26,6 +26,14 @@ pub struct SoftStarParams {
     /// Beam search: cap the queue at this many states, discarding the rest (no guarantee;
     /// the reported bound becomes `+inf` once anything is discarded).
     pub beam_width: Option<usize>,
+    /// Before the best-first search, a greedy *dive* of at most this many expansions from the
+    /// source: expand the current state, move to the unvisited successor with the largest
+    /// `ln A(s, t) - h_hat(t)`, stop at a target (`0`, the default, is off). A dive that
+    /// reaches a target gives the explored set a complete path from the start: a finite lower
+    /// bound on `ln Z` (and, when the search is cut short by a budget, expected features) from
+    /// the first check, where the best-first order may take many expansions to reach a target
+    /// under a loose heuristic. Sound like any set of pops.
+    pub dive_steps: usize,
     /// Stop after this many pops, unconverged.
     pub max_pops: Option<u64>,
     /// Stop after this much wall-clock time, unconverged.
@@ -58,6 +66,7 @@ impl SoftStarParams {
             guided: true,
             refine_heuristic: true,
             beam_width: None,
+            dive_steps: 0,
             max_pops: None,
             time_limit: None,
             expected_features: true,
@@ -133,6 +142,7 @@ impl SoftStarParams {
             guided: self.guided,
             refine_heuristic: self.refine_heuristic,
             beam_width: self.beam_width,
+            dive_steps: self.dive_steps,
             max_pops: self.max_pops,
             time_limit: self.time_limit,
             expected_features: self.expected_features,
@@ -154,6 +164,7 @@ pub struct SoftStar {
     pub(crate) guided: bool,
     pub(crate) refine_heuristic: bool,
     pub(crate) beam_width: Option<usize>,
+    pub(crate) dive_steps: usize,
     pub(crate) max_pops: Option<u64>,
     pub(crate) time_limit: Option<Duration>,
     pub(crate) expected_features: bool,

@@ -82,6 +82,31 @@ impl IndexedMaxHeap {
         Some(top)
     }
 
+    /// Removes `id` if it is queued and returns its priority. O(log n).
+    pub fn remove(&mut self, id: u32) -> Option<f64> {
+        let p = *self.pos.get(id as usize)?;
+        if p == ABSENT {
+            return None;
+        }
+        let slot = p as usize;
+        let removed = self.slots[slot].0;
+        let last = self
+            .slots
+            .pop()
+            .expect("a queued id means a non-empty heap");
+        self.pos[id as usize] = ABSENT;
+        if slot < self.slots.len() {
+            self.slots[slot] = last;
+            self.pos[last.1 as usize] = slot as u32;
+            if last.0 > removed {
+                self.sift_up(slot);
+            } else {
+                self.sift_down(slot);
+            }
+        }
+        Some(removed)
+    }
+
     /// Keeps only the `k` highest-priority entries and returns the removed ones. O(n).
     pub fn truncate_to_best(&mut self, k: usize, removed: &mut Vec<(f64, u32)>) {
         removed.clear();
@@ -179,6 +204,26 @@ mod tests {
                 last = p;
             }
             prop_assert!(model.is_empty());
+        }
+
+        #[test]
+        fn removal_keeps_heap_order(ps in proptest::collection::vec(-100.0f64..100.0, 1..100), gone in proptest::collection::vec(0u32..120, 0..60)) {
+            let mut heap = IndexedMaxHeap::new();
+            let mut model = std::collections::HashMap::new();
+            for (i, &p) in ps.iter().enumerate() {
+                heap.push_or_increase(i as u32, p);
+                model.insert(i as u32, p);
+            }
+            for &id in &gone {
+                prop_assert_eq!(heap.remove(id), model.remove(&id));
+            }
+            prop_assert_eq!(heap.len(), model.len());
+            let mut last = f64::INFINITY;
+            while let Some((p, id)) = heap.pop() {
+                prop_assert!(p <= last);
+                prop_assert_eq!(model.remove(&id), Some(p));
+                last = p;
+            }
         }
 
         #[test]

@@ -403,6 +403,50 @@ impl<'d, D: Direction> Search<'d, D> {
         Ok(true)
     }
 
+    /// The greedy dive of [`crate::SoftStarParams::dive_steps`]: from the source, pop and expand
+    /// the current state, then move to the successor not yet visited by the dive with the
+    /// largest `ln A(s, t) - h_hat(t)`; stop at a target, a dead end, the pop budget or after
+    /// `max_steps` expansions. Out-of-order pops are sound (see [`Self::step`]).
+    pub fn dive(&mut self, max_steps: usize) -> Result<()> {
+        let mut cur = 0u32; // the source is interned first
+        let mut visited: Vec<u32> = Vec::new();
+        let mut batch = std::mem::take(&mut self.batch);
+        let mut outcome = Ok(());
+        for _ in 0..max_steps {
+            let i = cur as usize;
+            if self.target[i]
+                || self.edge_start[i] != UNEXPANDED
+                || self.cfg.max_pops.is_some_and(|m| self.pops >= m)
+            {
+                break;
+            }
+            self.heap.remove(cur);
+            batch.clear();
+            batch.push((cur, f64::NEG_INFINITY));
+            outcome = self.push_batch(&mut batch);
+            if outcome.is_err() {
+                break;
+            }
+            visited.push(cur);
+            let lo = self.edge_start[i] as usize;
+            let hi = lo + self.edge_len[i] as usize;
+            let mut best = (f64::NEG_INFINITY, None);
+            for e in lo..hi {
+                let t = self.e_target[e];
+                let score = self.log_weight(i, e) - self.h_hat[t as usize];
+                if score > best.0 && !visited.contains(&t) {
+                    best = (score, Some(t));
+                }
+            }
+            match best.1 {
+                Some(t) => cur = t,
+                None => break,
+            }
+        }
+        self.batch = batch;
+        outcome
+    }
+
     /// Settles and propagates the residuals of the (already popped) states in `batch`.
     fn push_batch(&mut self, batch: &mut [(u32, f64)]) -> Result<()> {
         for entry in batch.iter_mut() {

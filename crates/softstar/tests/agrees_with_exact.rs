@@ -108,6 +108,11 @@ fn batch_width() -> impl Strategy<Value = f64> {
     ]
 }
 
+/// Greedy dive lengths: off, and on (see `SoftStarParams::dive_steps`).
+fn dive() -> impl Strategy<Value = usize> {
+    prop_oneof![Just(0usize), 1usize..400]
+}
+
 fn exact_of(graph: &ExplicitGraph, theta: &[f64]) -> ExactSolution<u32> {
     let options = ExactOptions {
         expected_features: true,
@@ -132,13 +137,14 @@ proptest! {
     /// At eps = 1e-9 forward and bidirectional SoftStar match exact ln Z within 1e-6 and the
     /// expected feature counts within 1e-6 relative.
     #[test]
-    fn tight_tolerance_matches_exact((seed, p, alpha) in params(), width in batch_width()) {
+    fn tight_tolerance_matches_exact((seed, p, alpha) in params(), width in batch_width(), dive in dive()) {
         let graph = random_graph(seed, p);
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
         let guided = Scaled::new(&graph, &exact, alpha);
         let mut sweeping = SoftStarParams::new(1e-9);
         sweeping.batch_width = width;
+        sweeping.dive_steps = dive;
         let mut fixed = sweeping.clone();
         fixed.refine_heuristic = false;
         for (mode, settings) in [("explore-and-sweep", sweeping), ("fixed heuristic", fixed)] {
@@ -156,7 +162,7 @@ proptest! {
     /// At any tolerance the reported bound covers the true error, the estimate is a lower
     /// bound, and a converged run is within eps; beam search never claims a bound it lacks.
     #[test]
-    fn bound_covers_true_error((seed, p, alpha) in params(), eps in 1e-6f64..2.0, beam in 1usize..20, width in batch_width()) {
+    fn bound_covers_true_error((seed, p, alpha) in params(), eps in 1e-6f64..2.0, beam in 1usize..20, width in batch_width(), dive in dive()) {
         let graph = random_graph(seed, p);
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
@@ -164,6 +170,7 @@ proptest! {
         let mut settings = SoftStarParams::new(eps);
         settings.expected_features = false;
         settings.batch_width = width;
+        settings.dive_steps = dive;
         let engine = settings.clone().validate().unwrap();
         let unguided = settings.clone().unguided().validate().unwrap();
         let mut fixed = settings.clone();
@@ -197,6 +204,60 @@ proptest! {
             Err(other) => prop_assert!(false, "beam search failed: {other}"),
         }
     }
+}
+
+/// A dive gives a complete path, and so a finite lower bound and expected features, within a
+/// pop budget that best-first order spends elsewhere: under the zero heuristic a two-wide
+/// ladder 40 steps deep is explored level by level (80 pops to the goal); the dive goes
+/// straight down.
+#[test]
+fn dive_reaches_the_goal_within_a_small_budget() {
+    let depth = 40u32;
+    let node = |k: u32, side: u32| 1 + 2 * (k - 1) + side;
+    let goal = node(depth, 0);
+    let mut b = ExplicitGraph::builder(goal as usize + 1, 1)
+        .edge(0, node(1, 0), &[1.0])
+        .edge(0, node(1, 1), &[1.0]);
+    for k in 1..depth - 1 {
+        for (from, to) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+            b = b.edge(node(k, from), node(k + 1, to), &[1.0]);
+        }
+    }
+    b = b
+        .edge(node(depth - 1, 0), goal, &[1.0])
+        .edge(node(depth - 1, 1), goal, &[1.0]);
+    let graph = b.build(0, &[goal]).unwrap();
+    let theta = [1.0];
+    let exact = exact_of(&graph, &theta);
+    let mut settings = SoftStarParams::new(1e-9).unguided();
+    settings.max_pops = Some(u64::from(depth) + 5);
+    let without = settings.clone().validate().unwrap().run(&graph, &theta);
+    assert!(
+        without
+            .as_ref()
+            .map_or(true, |out| out.log_partition == f64::NEG_INFINITY),
+        "best-first order was expected to miss the goal: {without:?}"
+    );
+    settings.dive_steps = 100;
+    let with = settings.validate().unwrap().run(&graph, &theta).unwrap();
+    let err = exact.log_partition - with.log_partition;
+    assert!(
+        with.log_partition.is_finite() && err >= -1e-9,
+        "{} vs exact {}",
+        with.log_partition,
+        exact.log_partition
+    );
+    assert!(
+        with.bound + 1e-9 >= err,
+        "bound {} < true error {err}",
+        with.bound
+    );
+    // Every complete path has 40 steps, so the expected count is exact however few were found.
+    let features = with.expected_features.unwrap();
+    assert!(
+        (features[0] - f64::from(depth)).abs() < 1e-9,
+        "{features:?}"
+    );
 }
 
 #[test]

@@ -33,6 +33,12 @@ use crate::report::{fmt_count, fmt_seconds, thesis_f64};
 const SEED: u64 = 20_150_502;
 /// SoftStar's tolerance `eps` (nats) in training and evaluation: a log-loss known to 0.01.
 const EPSILON: f64 = 1e-2;
+/// Longest greedy dive SoftStar takes before its best-first search
+/// (`SoftStarParams::dive_steps`): it stops at the first goal, after about `|E|` steps, so
+/// every search holds a complete drawing from the start, and a work-capped inference always
+/// has a finite estimate and expected features (without it, large skeletons reached no goal
+/// within the cap and their examples were left out of training).
+const DIVE_STEPS: usize = 1_000;
 /// Beam width of the beam-search trace (as the synthetic experiment).
 const BEAM_WIDTH: usize = 1_000;
 
@@ -55,9 +61,11 @@ struct Plan {
     epochs: usize,
     batch_size: usize,
     step_size: f64,
-    /// SoftStar's work cap in training and evaluation: states popped (expanded). A work cap,
-    /// not a clock, so that SoftStar's results do not change from run to run.
+    /// SoftStar's work cap per training inference: states popped (expanded). A work cap, not
+    /// a clock, so that SoftStar's results do not change from run to run.
     softstar_max_pops: u64,
+    /// SoftStar's work cap per test evaluation after each epoch.
+    eval_max_pops: u64,
     /// Upper limit of a sampling baseline's wall-clock budget per training inference (they get
     /// SoftStar's mean time per inference, up to this); a tenth of SoftStar's safety net.
     train_cap_seconds: f64,
@@ -83,6 +91,7 @@ impl Plan {
                 batch_size: 8,
                 step_size: 0.5,
                 softstar_max_pops: 10_000,
+                eval_max_pops: 20_000,
                 train_cap_seconds: 0.1,
                 eval_cap_seconds: 0.2,
                 trace_cap_seconds: 1.0,
@@ -97,7 +106,8 @@ impl Plan {
                 epochs: 10,
                 batch_size: 16,
                 step_size: 0.5,
-                softstar_max_pops: 25_000,
+                softstar_max_pops: 15_000,
+                eval_max_pops: 50_000,
                 train_cap_seconds: 1.0,
                 eval_cap_seconds: 2.0,
                 trace_cap_seconds: 20.0,
@@ -148,6 +158,7 @@ fn softstar(eps: f64, max_pops: Option<u64>, cap: f64) -> Result<softstar::SoftS
     SoftStarParams {
         max_pops,
         time_limit: Some(Plan::cap(cap)),
+        dive_steps: DIVE_STEPS,
         ..SoftStarParams::new(eps)
     }
     .validate()
@@ -404,7 +415,11 @@ fn traces(ctx: &Context, item: &Item, theta: &[f64], plan: &Plan) -> Result<Vec<
     spinner.set_message("inference trace: SoftStar");
     out.push(trace_of(
         "SoftStar",
-        &base.clone().validate()?,
+        &SoftStarParams {
+            dive_steps: DIVE_STEPS,
+            ..base.clone()
+        }
+        .validate()?,
         graph,
         theta,
     ));
@@ -684,7 +699,7 @@ impl Experiment for Char {
 
         let eval = softstar(
             EPSILON,
-            Some(2 * plan.softstar_max_pops),
+            Some(plan.eval_max_pops),
             10.0 * plan.eval_cap_seconds,
         )?;
         let checkpoints = ctx.out_dir.join("char-checkpoints");
@@ -1102,7 +1117,7 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
     }
     let _ = writeln!(
         s,
-        "Training: {} drawings, {} epochs, mini-batches of {}, Adagrad step {} with Nesterov momentum, theta >= 0. Budget of one inference: SoftStar (eps = {EPSILON} nats) {} expansions (a work cap, so its results repeat exactly), each sampling baseline the wall-clock time SoftStar took per inference on average, {} (equal compute; the baselines are seeded, but how far they get depends on the machine); examples whose inference reached no goal within budget are left out of their step and counted. Test log-loss `cost(demo) + ln Z` over {} drawings: every method's weights are evaluated by the same SoftStar ({} expansions).\n",
+        "Training: {} drawings, {} epochs, mini-batches of {}, Adagrad step {} with Nesterov momentum, theta >= 0. Budget of one inference: SoftStar (eps = {EPSILON} nats, a greedy dive first so that every search holds a complete drawing) {} expansions (a work cap, so its results repeat exactly), each sampling baseline the wall-clock time SoftStar took per inference on average, {} (equal compute; the baselines are seeded, but how far they get depends on the machine); examples whose inference reached no goal within budget are left out of their step and counted. Test log-loss `cost(demo) + ln Z` over {} drawings: every method's weights are evaluated by the same SoftStar ({} expansions).\n",
         m.plan.train,
         m.plan.epochs,
         m.plan.batch_size,
@@ -1110,7 +1125,7 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         fmt_count(m.plan.softstar_max_pops),
         fmt_seconds(m.baseline_cap),
         m.plan.test,
-        fmt_count(2 * m.plan.softstar_max_pops),
+        fmt_count(m.plan.eval_max_pops),
     );
     let _ = writeln!(
         s,
