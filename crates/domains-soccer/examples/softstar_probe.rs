@@ -1,0 +1,57 @@
+//! SoftStar on the thesis's pitch grid (1,433 actions per step) from a few start cells: table
+//! build time, work and time to converge, for tuning and profiling.
+//!
+//! ```sh
+//! cargo run --release -p domains-soccer --example softstar_probe -- [--weight W] [--end E] [--eps EPS]
+//! ```
+//!
+//! Every weight is `W` (default 0.5) except the end transition's, `E` (default 5).
+
+use std::time::Instant;
+
+use domains_soccer::{Grid, NUM_FEATURES, PitchPoint, SoccerProcess};
+use softstar::SoftStarParams;
+
+fn main() {
+    let (mut weight, mut end, mut eps) = (0.5f64, 5.0f64, 1e-2f64);
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut value = || {
+            args.next()
+                .expect("a value after the flag")
+                .parse::<f64>()
+                .expect("a number")
+        };
+        match a.as_str() {
+            "--weight" => weight = value(),
+            "--end" => end = value(),
+            "--eps" => eps = value(),
+            other => panic!("unknown argument {other}"),
+        }
+    }
+    let mut theta = vec![weight; NUM_FEATURES];
+    theta[domains_soccer::features::END] = end;
+    let grid = Grid::THESIS;
+    let model = SoccerProcess::new(grid, 0).expect("a cell");
+    let t0 = Instant::now();
+    let status = model.heuristic_status(&theta).expect("valid theta");
+    println!("tables in {:.3} s: {status:?}", t0.elapsed().as_secs_f64());
+    let engine = SoftStarParams::new(eps).validate().expect("valid");
+    for (x, y) in [(20.0, 0.0), (50.0, 20.0), (70.0, -10.0), (90.0, 5.0)] {
+        let p = model
+            .starting_in(grid.cell_of(PitchPoint { x, y }))
+            .expect("a cell");
+        let t = Instant::now();
+        match engine.run(&p, &theta) {
+            Ok(inf) => println!(
+                "start ({x}, {y}): ln Z {:.4} bound {:.2e} converged {} expanded {} in {:.3} s",
+                inf.log_partition,
+                inf.bound,
+                inf.converged,
+                inf.expanded,
+                t.elapsed().as_secs_f64()
+            ),
+            Err(e) => println!("start ({x}, {y}): {e}"),
+        }
+    }
+}
