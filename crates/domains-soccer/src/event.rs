@@ -84,9 +84,10 @@ pub struct Event {
     pub start: Option<PitchPoint>,
     /// Where the ball went (acting team's frame), if recorded.
     pub end: Option<PitchPoint>,
-    /// The provider's possession number (StatsBomb), if any.
+    /// The possession number: StatsBomb's own; for Metrica derived by the loader
+    /// ([`crate::loader::derive_possessions`]).
     pub possession: Option<u32>,
-    /// The team in possession according to the provider (StatsBomb `possession_team`), if any.
+    /// The team in possession (StatsBomb `possession_team`; derived for Metrica), if known.
     pub possession_team: Option<u8>,
     /// Whether the provider marks the event's phase as open play (StatsBomb `play_pattern`
     /// "Regular Play" or "From Counter"; Metrica: not following a set piece of its possession).

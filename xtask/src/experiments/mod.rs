@@ -1,7 +1,9 @@
 //! The experiment registry: every experiment `reproduce-paper` can run, and what they share.
 
+mod astar;
 mod baselines;
 mod char;
+mod comparison;
 mod synthetic;
 
 use std::path::PathBuf;

@@ -3,7 +3,6 @@
 //! and approximate MaxEnt; test log-loss per epoch, inference efficiency on one test drawing,
 //! SoftStar's convergence time over the test set, the learned weights and a stroke-order page.
 
-mod astar;
 mod data;
 mod strokes;
 
@@ -13,9 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result, anyhow};
 use domains_char::{CharProcess, FEATURE_NAMES, NUM_FEATURES};
-use indicatif::ProgressBar;
-use ioc_core::learner::{EpochStats, Progress};
-use ioc_core::{Example, InferenceEngine, LearnerParams, ThetaBox};
+use ioc_core::{Example, InferenceEngine};
 use rand::SeedableRng;
 use rand::seq::IndexedRandom;
 use rand_chacha::ChaCha8Rng;
@@ -25,6 +22,10 @@ use serde_json::json;
 use softstar::SoftStarParams;
 
 use self::data::{CharData, Item};
+use super::comparison::{
+    self, Convergence, Evaluation, Method, TestCase, Trace, TracePlan, TrainPlan, Trained,
+    evaluate, train_method,
+};
 use super::{Context, Experiment, ExperimentReport};
 use crate::plot::{LineChart, Series};
 use crate::report::{fmt_count, fmt_seconds, thesis_f64};
@@ -121,34 +122,29 @@ impl Plan {
     fn cap(seconds: f64) -> Duration {
         Duration::from_secs_f64(seconds)
     }
-}
 
-/// A training method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Method {
-    SoftStar,
-    HeuristicSampling,
-    ApproxMaxEnt,
-}
-
-impl Method {
-    const ALL: [Self; 3] = [Self::SoftStar, Self::HeuristicSampling, Self::ApproxMaxEnt];
-
-    /// Key in `char.json`.
-    const fn key(self) -> &'static str {
-        match self {
-            Self::SoftStar => "softstar",
-            Self::HeuristicSampling => "heuristic_sampling",
-            Self::ApproxMaxEnt => "approx_maxent",
+    /// The learner's settings for all three methods.
+    fn train_plan(&self) -> TrainPlan {
+        TrainPlan {
+            epochs: self.epochs,
+            batch_size: self.batch_size,
+            step_size: self.step_size,
+            seed: SEED,
+            theta0: theta0(),
+            theta_upper: 1e3,
         }
     }
+}
 
-    const fn label(self) -> &'static str {
-        match self {
-            Self::SoftStar => "SoftStar",
-            Self::HeuristicSampling => "heuristic-guided sampling (Algorithm 3)",
-            Self::ApproxMaxEnt => "approximate MaxEnt (Huang et al. 2015)",
-        }
+impl TestCase for Item {
+    type Graph = CharProcess;
+
+    fn example(&self) -> &Example<CharProcess> {
+        &self.example
+    }
+
+    fn label(&self) -> String {
+        Item::label(self)
     }
 }
 
@@ -163,344 +159,6 @@ fn softstar(eps: f64, max_pops: Option<u64>, cap: f64) -> Result<softstar::SoftS
     }
     .validate()
     .map_err(|e| anyhow!("SoftStar parameters: {e}"))
-}
-
-/// Test log-loss of one weight vector, evaluated by SoftStar.
-#[derive(Debug, Clone, Serialize)]
-struct Evaluation {
-    /// Mean `-ln P(demo)` over the test drawings SoftStar could evaluate: SoftStar's estimate,
-    /// which is a lower bound (`ln Z >= lower`; each drawing's loss is also at least 0).
-    mean_log_loss: f64,
-    /// The certified upper end: the mean of each drawing's `loss + bound` (`inf` if any
-    /// evaluated drawing has no bound).
-    mean_log_loss_upper: f64,
-    /// Drawings SoftStar could not evaluate within the cap (no mass reached the goal).
-    failed: usize,
-    /// Drawings where SoftStar stopped at the cap before its tolerance.
-    unconverged: usize,
-    /// Mean of SoftStar's error bounds (nats) over the evaluated drawings.
-    mean_bound: f64,
-    /// Why the first failed drawing failed.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    first_failure: Option<String>,
-}
-
-/// One drawing's test log-loss `cost(demo) + ln Z` from SoftStar's answer: the lower end
-/// (SoftStar's estimate is a lower bound on `ln Z`, and a log-loss is never negative), whether
-/// it converged, and the upper end (lower + bound); or why there is none.
-type Term = std::result::Result<(f64, bool, f64), String>;
-
-fn loss_term(
-    item: &Item,
-    answer: softstar::Result<ioc_core::Inference<domains_char::CharState>>,
-    theta: &[f64],
-) -> Term {
-    let inf = answer.map_err(|e| format!("{}: {e}", item.label()))?;
-    let cost = ioc_core::numerics::dot(theta, item.example.feature_counts());
-    let loss = cost + inf.log_partition;
-    if loss.is_finite() {
-        Ok((loss.max(0.0), inf.converged, loss + inf.bound))
-    } else {
-        Err(format!(
-            "{}: no mass reached the goal within the budget",
-            item.label()
-        ))
-    }
-}
-
-impl Evaluation {
-    #[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
-    fn of(terms: &[Term]) -> Self {
-        let ok: Vec<(f64, bool, f64)> = terms
-            .iter()
-            .filter_map(|t| t.as_ref().ok())
-            .copied()
-            .collect();
-        let n = ok.len().max(1) as f64;
-        Self {
-            mean_log_loss: if ok.is_empty() {
-                f64::NAN
-            } else {
-                ok.iter().map(|t| t.0).sum::<f64>() / n
-            },
-            failed: terms.len() - ok.len(),
-            mean_log_loss_upper: if ok.is_empty() {
-                f64::NAN
-            } else {
-                ok.iter().map(|t| t.2).sum::<f64>() / n
-            },
-            unconverged: ok.iter().filter(|t| !t.1).count(),
-            mean_bound: ok.iter().map(|t| t.2 - t.0).sum::<f64>() / n,
-            first_failure: terms.iter().find_map(|t| t.as_ref().err().cloned()),
-        }
-    }
-}
-
-/// Test log-loss of `theta` over `items`, with SoftStar; in parallel.
-fn evaluate(items: &[&Item], engine: &softstar::SoftStar, theta: &[f64]) -> Evaluation {
-    let terms: Vec<Term> = items
-        .par_iter()
-        .map(|item| loss_term(item, engine.infer(item.process(), theta), theta))
-        .collect();
-    Evaluation::of(&terms)
-}
-
-/// A progress bar over the mini-batches of one method's training.
-struct Bar<'a>(&'a ProgressBar);
-
-impl Progress for Bar<'_> {
-    fn on_batch(&self, _epoch: usize, _batch: usize, _batches: usize, loss: f64) {
-        self.0.inc(1);
-        self.0.set_message(format!("batch log-loss {loss:.2}"));
-    }
-}
-
-/// One method's training run.
-#[derive(Debug, Clone, Serialize)]
-struct Trained {
-    method: &'static str,
-    /// Seconds spent in training (not in evaluation).
-    train_seconds: f64,
-    /// Per epoch: mean training log-loss (at the look-ahead points).
-    train_log_loss: Vec<f64>,
-    /// Per epoch: test log-loss and how it was evaluated.
-    test: Vec<Evaluation>,
-    /// Per epoch: examples left out of their step (inference stopped before reaching the goal).
-    skipped: Vec<usize>,
-    /// Per epoch: step-backs after divergent evaluations.
-    retries: Vec<usize>,
-    theta: Vec<f64>,
-    /// Why training stopped early, if it did.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    error: Option<String>,
-}
-
-/// Trains `method` epoch by epoch (resuming from a checkpoint after each, so the test loss can
-/// be measured between epochs), evaluating the test log-loss after every epoch.
-#[allow(
-    clippy::too_many_arguments,
-    reason = "one call site; all are distinct inputs"
-)]
-fn train_method<E: InferenceEngine>(
-    ctx: &Context,
-    method: Method,
-    engine: &E,
-    train: &[Example<CharProcess>],
-    test: &[&Item],
-    eval: &softstar::SoftStar,
-    plan: &Plan,
-    checkpoint: &Path,
-) -> Trained {
-    // A fresh run every time: the timing must cover all epochs.
-    let _ = std::fs::remove_file(checkpoint);
-    let batches = train.len().div_ceil(plan.batch_size.min(train.len()));
-    let bar = ctx.bar((batches * plan.epochs) as u64, method.label());
-    let mut out = Trained {
-        method: method.key(),
-        train_seconds: 0.0,
-        train_log_loss: Vec::new(),
-        test: Vec::new(),
-        skipped: Vec::new(),
-        retries: Vec::new(),
-        theta: theta0(),
-        error: None,
-    };
-    for epoch in 1..=plan.epochs {
-        let learner = LearnerParams::new()
-            .epochs(epoch)
-            .batch_size(plan.batch_size)
-            .step_size(plan.step_size)
-            .seed(SEED)
-            .max_skipped_fraction(0.75)
-            .theta_box(ThetaBox::Uniform {
-                lower: 0.0,
-                upper: 1e3,
-            })
-            .checkpoint(checkpoint)
-            .validate();
-        let started = Instant::now();
-        let fitted = learner
-            .map_err(anyhow::Error::from)
-            .and_then(|l| Ok(l.fit_with_progress(train, engine, &theta0(), &Bar(&bar))?));
-        out.train_seconds += started.elapsed().as_secs_f64();
-        let fitted = match fitted {
-            Ok(f) => f,
-            Err(e) => {
-                ctx.log(format!(
-                    "  {}: training stopped at epoch {epoch}: {e:#}",
-                    method.label()
-                ));
-                out.error = Some(format!("epoch {epoch}: {e:#}"));
-                break;
-            }
-        };
-        let last: Option<&EpochStats> = fitted.history.last();
-        out.train_log_loss
-            .push(last.map_or(f64::NAN, |h| h.mean_train_log_loss));
-        out.skipped.push(last.map_or(0, |h| h.skipped));
-        out.retries.push(last.map_or(0, |h| h.retries));
-        out.theta = fitted.theta;
-        let ev = evaluate(test, eval, &out.theta);
-        ctx.log(format!(
-            "  {} epoch {epoch}: train {:.3}, test {:.3} nats ({} skipped in training; test: {} failed, {} unconverged, mean bound {:.3})",
-            method.label(),
-            out.train_log_loss.last().copied().unwrap_or(f64::NAN),
-            ev.mean_log_loss,
-            out.skipped.last().copied().unwrap_or(0),
-            ev.failed,
-            ev.unconverged,
-            ev.mean_bound
-        ));
-        out.test.push(ev);
-    }
-    bar.finish_and_clear();
-    out
-}
-
-/// One method's anytime estimate of `d_soft(goal)` on the trace drawing.
-#[derive(Debug, Clone, Serialize)]
-struct Trace {
-    method: String,
-    seconds: f64,
-    converged: bool,
-    d_soft: f64,
-    /// `[seconds, estimate of d_soft(goal)]` (finite estimates only).
-    points: Vec<[f64; 2]>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    error: Option<String>,
-}
-
-fn trace_of<E: InferenceEngine>(
-    method: &str,
-    engine: &E,
-    graph: &CharProcess,
-    theta: &[f64],
-) -> Trace {
-    match engine.infer(graph, theta) {
-        Ok(inf) => Trace {
-            method: method.to_owned(),
-            seconds: inf.seconds,
-            converged: inf.converged,
-            d_soft: inf.d_soft_goal(),
-            points: inf
-                .trace
-                .iter()
-                .filter(|p| p.log_partition.is_finite())
-                .map(|p| [p.seconds, -p.log_partition])
-                .collect(),
-            error: None,
-        },
-        Err(e) => Trace {
-            method: method.to_owned(),
-            seconds: f64::NAN,
-            converged: false,
-            d_soft: f64::NAN,
-            points: Vec::new(),
-            error: Some(e.to_string()),
-        },
-    }
-}
-
-/// The inference-efficiency comparison (thesis Fig. 5.3 left) on `item` under `theta`.
-fn traces(ctx: &Context, item: &Item, theta: &[f64], plan: &Plan) -> Result<Vec<Trace>> {
-    let graph = item.process();
-    let cap = Plan::cap(plan.trace_cap_seconds);
-    let spinner = ctx.spinner(format!("inference trace on {}", item.label()));
-    let mut out = Vec::new();
-    let base = SoftStarParams {
-        time_limit: Some(cap),
-        expected_features: false,
-        ..SoftStarParams::new(1e-3)
-    };
-    spinner.set_message("inference trace: SoftStar");
-    out.push(trace_of(
-        "SoftStar",
-        &SoftStarParams {
-            dive_steps: DIVE_STEPS,
-            ..base.clone()
-        }
-        .validate()?,
-        graph,
-        theta,
-    ));
-    spinner.set_message("inference trace: unguided search");
-    out.push(trace_of(
-        "unguided search (h = 0)",
-        &base.clone().unguided().validate()?,
-        graph,
-        theta,
-    ));
-    spinner.set_message("inference trace: beam search");
-    let beam = SoftStarParams {
-        beam_width: Some(BEAM_WIDTH),
-        refine_heuristic: false,
-        ..base
-    }
-    .validate()?;
-    out.push(trace_of(
-        &format!("beam search (width {BEAM_WIDTH})"),
-        &beam,
-        graph,
-        theta,
-    ));
-    spinner.set_message("inference trace: MCMC");
-    let mcmc = softvi::McmcParams {
-        samples: u64::MAX / 2,
-        time_limit: Some(cap),
-        seed: SEED,
-        ..softvi::McmcParams::default()
-    }
-    .validate()?;
-    out.push(trace_of("reversible-jump MCMC", &mcmc, graph, theta));
-    spinner.finish_and_clear();
-    Ok(out)
-}
-
-/// SoftStar's convergence time on every test drawing under `theta` (one at a time, so the
-/// times are not shared with other work).
-#[derive(Debug, Clone, Serialize)]
-struct Convergence {
-    /// The test log-loss from the same runs.
-    evaluation: Evaluation,
-    seconds: Vec<f64>,
-    converged: usize,
-    mean_seconds: f64,
-    max_seconds: f64,
-    median_seconds: f64,
-}
-
-#[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
-fn convergence(ctx: &Context, test: &[&Item], theta: &[f64], plan: &Plan) -> Result<Convergence> {
-    let engine = softstar(EPSILON, None, plan.convergence_cap_seconds)?;
-    let bar = ctx.bar(
-        test.len() as u64,
-        "SoftStar convergence over the test drawings",
-    );
-    let mut seconds = Vec::new();
-    let mut terms = Vec::new();
-    for item in test {
-        let started = Instant::now();
-        let answer = engine.infer(item.process(), theta);
-        seconds.push(started.elapsed().as_secs_f64());
-        terms.push(loss_term(item, answer, theta));
-        bar.inc(1);
-    }
-    let evaluation = Evaluation::of(&terms);
-    let converged = terms
-        .iter()
-        .filter(|t| t.as_ref().is_ok_and(|t| t.1))
-        .count();
-    bar.finish_and_clear();
-    let mut sorted = seconds.clone();
-    sorted.sort_by(f64::total_cmp);
-    Ok(Convergence {
-        evaluation,
-        mean_seconds: seconds.iter().sum::<f64>() / seconds.len().max(1) as f64,
-        max_seconds: sorted.last().copied().unwrap_or(f64::NAN),
-        median_seconds: sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
-        seconds,
-        converged,
-    })
 }
 
 /// What the learned weights say, computed from them (thesis: start top-left, edge draws
@@ -611,7 +269,7 @@ fn interpret(theta: &[f64], test: &[&Item]) -> Interpretation {
 /// largest probability `e^{-cost} / Z`), by A* with the process's admissible heuristic; `None`
 /// if it needs more than the plan's state limit.
 fn most_likely(item: &Item, theta: &[f64], plan: &Plan) -> Option<Vec<u8>> {
-    let (actions, _) = astar::least_cost_path(item.process(), theta, plan.planner_max_states)?;
+    let (actions, _) = super::astar::least_cost_path(item.process(), theta, plan.planner_max_states)?;
     actions.iter().map(|&a| u8::try_from(a).ok()).collect()
 }
 
@@ -713,6 +371,7 @@ impl Experiment for Char {
             Some(plan.softstar_max_pops),
             10.0 * plan.train_cap_seconds,
         )?;
+        let train_plan = plan.train_plan();
         let soft = train_method(
             ctx,
             Method::SoftStar,
@@ -720,34 +379,17 @@ impl Experiment for Char {
             &train,
             &test,
             &eval,
-            &plan,
+            &train_plan,
             &ckpt(Method::SoftStar),
         );
         // Equal compute: each baseline inference gets the wall-clock time a SoftStar inference
-        // took on average in training (threads x training time / inferences), at most the cap.
-        #[allow(clippy::cast_precision_loss, reason = "counts of inferences")]
-        let per_inference = soft.train_seconds * rayon::current_num_threads() as f64
-            / (soft.test.len().max(1) * train.len()) as f64;
-        let baseline_cap = per_inference.clamp(0.01, plan.train_cap_seconds);
+        // took on average in training, at most the cap.
+        let baseline_cap = comparison::equal_compute(&soft, train.len(), plan.train_cap_seconds);
         ctx.log(format!(
             "  baselines get {} per inference (SoftStar's mean in training)",
             fmt_seconds(baseline_cap)
         ));
-        let cap = Plan::cap(baseline_cap);
-        let hvi = softvi::HeuristicViParams {
-            max_iterations: u64::MAX / 2,
-            time_limit: Some(cap),
-            seed: SEED,
-            ..softvi::HeuristicViParams::default()
-        }
-        .validate()?;
-        let amax = softvi::ApproxMaxEntParams {
-            max_iterations: usize::MAX / 2,
-            time_limit: Some(cap),
-            seed: SEED,
-            ..softvi::ApproxMaxEntParams::default()
-        }
-        .validate()?;
+        let (hvi, amax) = comparison::baselines(baseline_cap, SEED)?;
 
         // What each engine's gradient sees at the start: expected draw and lift counts.
         let probe: Vec<&Item> = train_idx
@@ -771,7 +413,7 @@ impl Experiment for Char {
             &train,
             &test,
             &eval,
-            &plan,
+            &train_plan,
             &ckpt(Method::HeuristicSampling),
         );
         let amax_run = train_method(
@@ -781,7 +423,7 @@ impl Experiment for Char {
             &train,
             &test,
             &eval,
-            &plan,
+            &train_plan,
             &ckpt(Method::ApproxMaxEnt),
         );
         let trained = [soft, hvi_run, amax_run];
@@ -792,8 +434,24 @@ impl Experiment for Char {
         let trace_item = *test
             .choose(&mut rng)
             .ok_or_else(|| anyhow!("no test drawing"))?;
-        let traces = traces(ctx, trace_item, &theta, &plan)?;
-        let conv = convergence(ctx, &test, &theta, &plan)?;
+        let traces = comparison::traces(
+            ctx,
+            &trace_item.label(),
+            trace_item.process(),
+            &theta,
+            &TracePlan {
+                cap_seconds: plan.trace_cap_seconds,
+                dive_steps: DIVE_STEPS,
+                beam_width: BEAM_WIDTH,
+                seed: SEED,
+            },
+        )?;
+        let conv = comparison::convergence(
+            ctx,
+            &test,
+            &theta,
+            &softstar(EPSILON, None, plan.convergence_cap_seconds)?,
+        );
         // The final comparison: every method's last weights by SoftStar run to its tolerance
         // (no work cap; the convergence cap as a safety net), as SoftStar's own were above.
         let spinner = ctx.spinner("final test log-loss of the baselines' weights");

@@ -1,0 +1,463 @@
+//! What the ch. 5 experiments (characters, soccer) share: the three training methods
+//! (SoftStar, heuristic-guided sampling, approximate MaxEnt) run epoch by epoch from one
+//! starting point, the test log-loss of every method's weights evaluated by the same SoftStar,
+//! the inference-efficiency trace (SoftStar, unguided, beam, MCMC) and SoftStar's convergence
+//! time over a test set.
+
+use std::fmt::Display;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use indicatif::ProgressBar;
+use ioc_core::learner::{EpochStats, Progress};
+use ioc_core::{Example, Inference, InferenceEngine, LearnerParams, Model, ThetaBox};
+use rayon::prelude::*;
+use serde::Serialize;
+use softstar::SoftStarParams;
+
+use super::Context;
+
+/// A test example with a name for reports.
+pub trait TestCase: Sync {
+    /// The decision process.
+    type Graph: Model;
+    /// The demonstration on its process.
+    fn example(&self) -> &Example<Self::Graph>;
+    /// A short name, e.g. `character 11, drawer 3`.
+    fn label(&self) -> String;
+}
+
+/// A training method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    SoftStar,
+    HeuristicSampling,
+    ApproxMaxEnt,
+}
+
+impl Method {
+    pub const ALL: [Self; 3] = [Self::SoftStar, Self::HeuristicSampling, Self::ApproxMaxEnt];
+
+    /// Key in the results JSON.
+    pub const fn key(self) -> &'static str {
+        match self {
+            Self::SoftStar => "softstar",
+            Self::HeuristicSampling => "heuristic_sampling",
+            Self::ApproxMaxEnt => "approx_maxent",
+        }
+    }
+
+    /// Name in reports.
+    pub const fn label(self) -> &'static str {
+        match self {
+            Self::SoftStar => "SoftStar",
+            Self::HeuristicSampling => "heuristic-guided sampling (Algorithm 3)",
+            Self::ApproxMaxEnt => "approximate MaxEnt (Huang et al. 2015)",
+        }
+    }
+}
+
+/// How the methods are trained: the learner's settings, shared by all three.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainPlan {
+    pub epochs: usize,
+    pub batch_size: usize,
+    pub step_size: f64,
+    /// Seed of the learner's shuffling.
+    pub seed: u64,
+    /// Where every method starts.
+    pub theta0: Vec<f64>,
+    /// Box `0 <= theta <= theta_upper` (non-negative weights keep every cost positive).
+    pub theta_upper: f64,
+}
+
+/// The inference-efficiency trace's settings.
+#[derive(Debug, Clone, Serialize)]
+pub struct TracePlan {
+    /// Wall-clock cap of each method.
+    pub cap_seconds: f64,
+    /// SoftStar's greedy dive (`SoftStarParams::dive_steps`).
+    pub dive_steps: usize,
+    pub beam_width: usize,
+    /// Seed of the MCMC chain.
+    pub seed: u64,
+}
+
+/// The sampling baselines with a wall-clock budget of `seconds` per inference (equal compute
+/// with SoftStar, see [`equal_compute`]).
+pub fn baselines(seconds: f64, seed: u64) -> Result<(softvi::HeuristicVi, softvi::ApproxMaxEnt)> {
+    let cap = Duration::from_secs_f64(seconds);
+    let hvi = softvi::HeuristicViParams {
+        max_iterations: u64::MAX / 2,
+        time_limit: Some(cap),
+        seed,
+        ..softvi::HeuristicViParams::default()
+    }
+    .validate()?;
+    let amax = softvi::ApproxMaxEntParams {
+        max_iterations: usize::MAX / 2,
+        time_limit: Some(cap),
+        seed,
+        ..softvi::ApproxMaxEntParams::default()
+    }
+    .validate()?;
+    Ok((hvi, amax))
+}
+
+/// Equal compute: the wall-clock time one SoftStar inference took on average in training
+/// (threads x training time / inferences), clamped to `[0.01 s, cap]`.
+#[allow(clippy::cast_precision_loss, reason = "counts of inferences")]
+pub fn equal_compute(soft: &Trained, train_len: usize, cap: f64) -> f64 {
+    let per_inference = soft.train_seconds * rayon::current_num_threads() as f64
+        / (soft.test.len().max(1) * train_len.max(1)) as f64;
+    per_inference.clamp(0.01, cap)
+}
+
+/// Test log-loss of one weight vector, evaluated by SoftStar.
+#[derive(Debug, Clone, Serialize)]
+pub struct Evaluation {
+    /// Mean `-ln P(demo)` over the test drawings SoftStar could evaluate: SoftStar's estimate,
+    /// which is a lower bound (`ln Z >= lower`; each drawing's loss is also at least 0).
+    pub mean_log_loss: f64,
+    /// The certified upper end: the mean of each drawing's `loss + bound` (`inf` if any
+    /// evaluated drawing has no bound).
+    pub mean_log_loss_upper: f64,
+    /// Drawings SoftStar could not evaluate within the cap (no mass reached the goal).
+    pub failed: usize,
+    /// Drawings where SoftStar stopped at the cap before its tolerance.
+    pub unconverged: usize,
+    /// Mean of SoftStar's error bounds (nats) over the evaluated drawings.
+    pub mean_bound: f64,
+    /// Why the first failed drawing failed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_failure: Option<String>,
+}
+
+/// One drawing's test log-loss `cost(demo) + ln Z` from SoftStar's answer: the lower end
+/// (SoftStar's estimate is a lower bound on `ln Z`, and a log-loss is never negative), whether
+/// it converged, and the upper end (lower + bound); or why there is none.
+pub type Term = std::result::Result<(f64, bool, f64), String>;
+
+pub fn loss_term<I: TestCase, E: Display>(
+    item: &I,
+    answer: std::result::Result<Inference<<I::Graph as ioc_core::StateSpace>::State>, E>,
+    theta: &[f64],
+) -> Term {
+    let inf = answer.map_err(|e| format!("{}: {e}", item.label()))?;
+    let cost = ioc_core::numerics::dot(theta, item.example().feature_counts());
+    let loss = cost + inf.log_partition;
+    if loss.is_finite() {
+        Ok((loss.max(0.0), inf.converged, loss + inf.bound))
+    } else {
+        Err(format!(
+            "{}: no mass reached the goal within the budget",
+            item.label()
+        ))
+    }
+}
+
+impl Evaluation {
+    #[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
+    pub fn of(terms: &[Term]) -> Self {
+        let ok: Vec<(f64, bool, f64)> = terms
+            .iter()
+            .filter_map(|t| t.as_ref().ok())
+            .copied()
+            .collect();
+        let n = ok.len().max(1) as f64;
+        Self {
+            mean_log_loss: if ok.is_empty() {
+                f64::NAN
+            } else {
+                ok.iter().map(|t| t.0).sum::<f64>() / n
+            },
+            failed: terms.len() - ok.len(),
+            mean_log_loss_upper: if ok.is_empty() {
+                f64::NAN
+            } else {
+                ok.iter().map(|t| t.2).sum::<f64>() / n
+            },
+            unconverged: ok.iter().filter(|t| !t.1).count(),
+            mean_bound: ok.iter().map(|t| t.2 - t.0).sum::<f64>() / n,
+            first_failure: terms.iter().find_map(|t| t.as_ref().err().cloned()),
+        }
+    }
+}
+
+/// Test log-loss of `theta` over `items`, with SoftStar; in parallel.
+pub fn evaluate<I: TestCase>(items: &[&I], engine: &softstar::SoftStar, theta: &[f64]) -> Evaluation {
+    let terms: Vec<Term> = items
+        .par_iter()
+        .map(|item| loss_term(*item, engine.infer(item.example().graph(), theta), theta))
+        .collect();
+    Evaluation::of(&terms)
+}
+
+/// A progress bar over the mini-batches of one method's training.
+struct Bar<'a>(&'a ProgressBar);
+
+impl Progress for Bar<'_> {
+    fn on_batch(&self, _epoch: usize, _batch: usize, _batches: usize, loss: f64) {
+        self.0.inc(1);
+        self.0.set_message(format!("batch log-loss {loss:.2}"));
+    }
+}
+
+/// One method's training run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trained {
+    pub method: &'static str,
+    /// Seconds spent in training (not in evaluation).
+    pub train_seconds: f64,
+    /// Per epoch: mean training log-loss (at the look-ahead points).
+    pub train_log_loss: Vec<f64>,
+    /// Per epoch: test log-loss and how it was evaluated.
+    pub test: Vec<Evaluation>,
+    /// Per epoch: examples left out of their step (inference stopped before reaching the goal).
+    pub skipped: Vec<usize>,
+    /// Per epoch: step-backs after divergent evaluations.
+    pub retries: Vec<usize>,
+    pub theta: Vec<f64>,
+    /// Why training stopped early, if it did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// Trains `method` epoch by epoch (resuming from a checkpoint after each, so the test loss can
+/// be measured between epochs), evaluating the test log-loss after every epoch.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "one call site; all are distinct inputs"
+)]
+pub fn train_method<E: InferenceEngine, I: TestCase>(
+    ctx: &Context,
+    method: Method,
+    engine: &E,
+    train: &[Example<I::Graph>],
+    test: &[&I],
+    eval: &softstar::SoftStar,
+    plan: &TrainPlan,
+    checkpoint: &Path,
+) -> Trained
+where
+    I::Graph: Clone,
+{
+    // A fresh run every time: the timing must cover all epochs.
+    let _ = std::fs::remove_file(checkpoint);
+    let batches = train.len().div_ceil(plan.batch_size.min(train.len()));
+    let bar = ctx.bar((batches * plan.epochs) as u64, method.label());
+    let mut out = Trained {
+        method: method.key(),
+        train_seconds: 0.0,
+        train_log_loss: Vec::new(),
+        test: Vec::new(),
+        skipped: Vec::new(),
+        retries: Vec::new(),
+        theta: plan.theta0.clone(),
+        error: None,
+    };
+    for epoch in 1..=plan.epochs {
+        let learner = LearnerParams::new()
+            .epochs(epoch)
+            .batch_size(plan.batch_size)
+            .step_size(plan.step_size)
+            .seed(plan.seed)
+            .max_skipped_fraction(0.75)
+            .theta_box(ThetaBox::Uniform {
+                lower: 0.0,
+                upper: plan.theta_upper,
+            })
+            .checkpoint(checkpoint)
+            .validate();
+        let started = Instant::now();
+        let fitted = learner
+            .map_err(anyhow::Error::from)
+            .and_then(|l| Ok(l.fit_with_progress(train, engine, &plan.theta0, &Bar(&bar))?));
+        out.train_seconds += started.elapsed().as_secs_f64();
+        let fitted = match fitted {
+            Ok(f) => f,
+            Err(e) => {
+                ctx.log(format!(
+                    "  {}: training stopped at epoch {epoch}: {e:#}",
+                    method.label()
+                ));
+                out.error = Some(format!("epoch {epoch}: {e:#}"));
+                break;
+            }
+        };
+        let last: Option<&EpochStats> = fitted.history.last();
+        out.train_log_loss
+            .push(last.map_or(f64::NAN, |h| h.mean_train_log_loss));
+        out.skipped.push(last.map_or(0, |h| h.skipped));
+        out.retries.push(last.map_or(0, |h| h.retries));
+        out.theta = fitted.theta;
+        let ev = evaluate(test, eval, &out.theta);
+        ctx.log(format!(
+            "  {} epoch {epoch}: train {:.3}, test {:.3} nats ({} skipped in training; test: {} failed, {} unconverged, mean bound {:.3})",
+            method.label(),
+            out.train_log_loss.last().copied().unwrap_or(f64::NAN),
+            ev.mean_log_loss,
+            out.skipped.last().copied().unwrap_or(0),
+            ev.failed,
+            ev.unconverged,
+            ev.mean_bound
+        ));
+        out.test.push(ev);
+    }
+    bar.finish_and_clear();
+    out
+}
+
+/// One method's anytime estimate of `d_soft(goal)` on the trace drawing.
+#[derive(Debug, Clone, Serialize)]
+pub struct Trace {
+    pub method: String,
+    pub seconds: f64,
+    pub converged: bool,
+    pub d_soft: f64,
+    /// `[seconds, estimate of d_soft(goal)]` (finite estimates only).
+    pub points: Vec<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+pub fn trace_of<E: InferenceEngine, G: Model>(
+    method: &str,
+    engine: &E,
+    graph: &G,
+    theta: &[f64],
+) -> Trace {
+    match engine.infer(graph, theta) {
+        Ok(inf) => Trace {
+            method: method.to_owned(),
+            seconds: inf.seconds,
+            converged: inf.converged,
+            d_soft: inf.d_soft_goal(),
+            points: inf
+                .trace
+                .iter()
+                .filter(|p| p.log_partition.is_finite())
+                .map(|p| [p.seconds, -p.log_partition])
+                .collect(),
+            error: None,
+        },
+        Err(e) => Trace {
+            method: method.to_owned(),
+            seconds: f64::NAN,
+            converged: false,
+            d_soft: f64::NAN,
+            points: Vec::new(),
+            error: Some(e.to_string()),
+        },
+    }
+}
+
+/// The inference-efficiency comparison (thesis Fig. 5.3) on `graph` under `theta`: SoftStar
+/// (with its dive), unguided search, beam search and reversible-jump MCMC, `cap` each.
+pub fn traces<G: Model>(
+    ctx: &Context,
+    what: &str,
+    graph: &G,
+    theta: &[f64],
+    plan: &TracePlan,
+) -> Result<Vec<Trace>> {
+    let cap = Duration::from_secs_f64(plan.cap_seconds);
+    let spinner = ctx.spinner(format!("inference trace on {what}"));
+    let mut out = Vec::new();
+    let base = SoftStarParams {
+        time_limit: Some(cap),
+        expected_features: false,
+        ..SoftStarParams::new(1e-3)
+    };
+    spinner.set_message("inference trace: SoftStar");
+    out.push(trace_of(
+        "SoftStar",
+        &SoftStarParams {
+            dive_steps: plan.dive_steps,
+            ..base.clone()
+        }
+        .validate()?,
+        graph,
+        theta,
+    ));
+    spinner.set_message("inference trace: unguided search");
+    out.push(trace_of(
+        "unguided search (h = 0)",
+        &base.clone().unguided().validate()?,
+        graph,
+        theta,
+    ));
+    spinner.set_message("inference trace: beam search");
+    let beam = SoftStarParams {
+        beam_width: Some(plan.beam_width),
+        refine_heuristic: false,
+        ..base
+    }
+    .validate()?;
+    out.push(trace_of(
+        &format!("beam search (width {})", plan.beam_width),
+        &beam,
+        graph,
+        theta,
+    ));
+    spinner.set_message("inference trace: MCMC");
+    let mcmc = softvi::McmcParams {
+        samples: u64::MAX / 2,
+        time_limit: Some(cap),
+        seed: plan.seed,
+        ..softvi::McmcParams::default()
+    }
+    .validate()?;
+    out.push(trace_of("reversible-jump MCMC", &mcmc, graph, theta));
+    spinner.finish_and_clear();
+    Ok(out)
+}
+
+/// SoftStar's convergence time on every test drawing under `theta` (one at a time, so the
+/// times are not shared with other work).
+#[derive(Debug, Clone, Serialize)]
+pub struct Convergence {
+    /// The test log-loss from the same runs.
+    pub evaluation: Evaluation,
+    pub seconds: Vec<f64>,
+    pub converged: usize,
+    pub mean_seconds: f64,
+    pub max_seconds: f64,
+    pub median_seconds: f64,
+}
+
+#[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
+pub fn convergence<I: TestCase>(
+    ctx: &Context,
+    test: &[&I],
+    theta: &[f64],
+    engine: &softstar::SoftStar,
+) -> Convergence {
+    let bar = ctx.bar(test.len() as u64, "SoftStar convergence over the test set");
+    let mut seconds = Vec::new();
+    let mut terms = Vec::new();
+    for item in test {
+        let started = Instant::now();
+        let answer = engine.infer(item.example().graph(), theta);
+        seconds.push(started.elapsed().as_secs_f64());
+        terms.push(loss_term(*item, answer, theta));
+        bar.inc(1);
+    }
+    let evaluation = Evaluation::of(&terms);
+    let converged = terms
+        .iter()
+        .filter(|t| t.as_ref().is_ok_and(|t| t.1))
+        .count();
+    bar.finish_and_clear();
+    let mut sorted = seconds.clone();
+    sorted.sort_by(f64::total_cmp);
+    Convergence {
+        evaluation,
+        mean_seconds: seconds.iter().sum::<f64>() / seconds.len().max(1) as f64,
+        max_seconds: sorted.last().copied().unwrap_or(f64::NAN),
+        median_seconds: sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
+        seconds,
+        converged,
+    }
+}
