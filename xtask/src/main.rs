@@ -18,6 +18,7 @@ cargo xtask: project automation for large-scale-ioc
 
 USAGE:
     cargo xtask reproduce-paper [--quick] [--only EXP,...] [--out DIR] [--datasets DIR] [--char-data DIR]
+                                [--statsbomb DIR] [--metrica DIR]
     cargo xtask infer --mdp FILE --theta FILE [--method exact|softstar|softvi|beam] [...]
     cargo xtask learn --mdp FILE [--method exact|softstar|beam] [--epochs N] [...]
     cargo xtask help
@@ -36,6 +37,10 @@ OPTIONS:
                       if it exists, else <workspace>/datasets]
     --char-data DIR   an Omniglot alphabet folder for the char experiment
                       [default: <datasets>/omniglot-latin]
+    --statsbomb DIR   StatsBomb open-data events for the soccer experiment: a folder of
+                      <match_id>.json files, or one with events/ [default: <datasets>/statsbomb]
+    --metrica DIR     Metrica sample games (Sample_Game_N/ folders) for the soccer experiment
+                      [default: <datasets>/metrica]; give either or both
     -h, --help        print this help
 ";
 
@@ -47,6 +52,8 @@ struct ReproduceArgs {
     out: Option<PathBuf>,
     datasets: Option<PathBuf>,
     char_data: Option<PathBuf>,
+    statsbomb: Option<PathBuf>,
+    metrica: Option<PathBuf>,
 }
 
 /// The workspace root (the parent of this crate's manifest directory).
@@ -96,6 +103,12 @@ fn parse_reproduce(args: impl IntoIterator<Item = String>) -> Result<Option<Repr
             "--char-data" => {
                 out.char_data = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
             }
+            "--statsbomb" => {
+                out.statsbomb = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
+            }
+            "--metrica" => {
+                out.metrica = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
+            }
             other => {
                 bail!("unknown argument `{other}` for reproduce-paper (see `cargo xtask --help`)")
             }
@@ -130,6 +143,8 @@ fn reproduce_paper(args: ReproduceArgs) -> Result<bool> {
         .with_context(|| format!("creating output directory {}", out_dir.display()))?;
     let mut ctx = Context::new(args.quick, out_dir, resolve_datasets(args.datasets));
     ctx.char_data = args.char_data;
+    ctx.statsbomb = args.statsbomb;
+    ctx.metrica = args.metrica;
     report::run_all(&ctx, &selected)
 }
 

@@ -5,7 +5,9 @@
 //! cargo run --release -p domains-soccer --example softstar_probe -- [--weight W] [--end E] [--eps EPS]
 //! ```
 //!
-//! Every weight is `W` (default 0.5) except the end transition's, `E` (default 5).
+//! Every weight is `W` (default 0.5) except the end transition's, `E` (default 5). With
+//! `--data DIR` (a StatsBomb or Metrica folder) it runs on the first possessions of the first
+//! match there instead; `--max-pops P` caps each run.
 
 use std::time::Instant;
 
@@ -14,8 +16,14 @@ use softstar::SoftStarParams;
 
 fn main() {
     let (mut weight, mut end, mut eps) = (0.5f64, 5.0f64, 1e-2f64);
+    let mut data: Option<std::path::PathBuf> = None;
+    let mut max_pops: Option<u64> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
+        if a == "--data" {
+            data = Some(args.next().expect("a folder").into());
+            continue;
+        }
         let mut value = || {
             args.next()
                 .expect("a value after the flag")
@@ -26,6 +34,7 @@ fn main() {
             "--weight" => weight = value(),
             "--end" => end = value(),
             "--eps" => eps = value(),
+            "--max-pops" => max_pops = Some(value() as u64),
             other => panic!("unknown argument {other}"),
         }
     }
@@ -36,7 +45,36 @@ fn main() {
     let t0 = Instant::now();
     let status = model.heuristic_status(&theta).expect("valid theta");
     println!("tables in {:.3} s: {status:?}", t0.elapsed().as_secs_f64());
-    let engine = SoftStarParams::new(eps).validate().expect("valid");
+    let engine = SoftStarParams {
+        max_pops,
+        dive_steps: 200,
+        ..SoftStarParams::new(eps)
+    }
+    .validate()
+    .expect("valid");
+    if let Some(dir) = data {
+        // The first possessions of the first match in `dir` (a StatsBomb or Metrica folder).
+        let m = domains_soccer::load_dir(&dir)
+            .expect("a data folder")
+            .next()
+            .expect("a match")
+            .expect("loads");
+        let (poss, _) = domains_soccer::possessions(&m, &domains_soccer::ExtractParams::default());
+        for p in poss.iter().take(8) {
+            let (process, _) = model.for_possession(p).expect("a valid possession");
+            let t = Instant::now();
+            let out = engine.run(&process, &theta);
+            println!(
+                "{} possession {} ({} actions): {:?} in {:.3} s",
+                p.match_id,
+                p.index,
+                p.actions.len(),
+                out.map(|i| (i.log_partition, i.bound, i.converged, i.expanded)),
+                t.elapsed().as_secs_f64()
+            );
+        }
+        return;
+    }
     for (x, y) in [(20.0, 0.0), (50.0, 20.0), (70.0, -10.0), (90.0, 5.0)] {
         let p = model
             .starting_in(grid.cell_of(PitchPoint { x, y }))

@@ -17,6 +17,7 @@ use serde::Serialize;
 use softstar::SoftStarParams;
 
 use super::Context;
+use crate::plot::{LineChart, Series};
 
 /// A test example with a name for reports.
 pub trait TestCase: Sync {
@@ -186,7 +187,11 @@ impl Evaluation {
 }
 
 /// Test log-loss of `theta` over `items`, with SoftStar; in parallel.
-pub fn evaluate<I: TestCase>(items: &[&I], engine: &softstar::SoftStar, theta: &[f64]) -> Evaluation {
+pub fn evaluate<I: TestCase>(
+    items: &[&I],
+    engine: &softstar::SoftStar,
+    theta: &[f64],
+) -> Evaluation {
     let terms: Vec<Term> = items
         .par_iter()
         .map(|item| loss_term(*item, engine.infer(item.example().graph(), theta), theta))
@@ -459,5 +464,79 @@ pub fn convergence<I: TestCase>(
         median_seconds: sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
         seconds,
         converged,
+    }
+}
+
+/// Test log-loss per epoch of every method (thesis Fig. 5.2; `figure` names the panel).
+pub fn loss_chart(trained: &[Trained], at_theta0: f64, figure: &str) -> LineChart {
+    LineChart {
+        title: format!("Test log-loss per training epoch (thesis {figure})"),
+        x_label: "epoch (0 = the shared starting weights)".into(),
+        y_label: "mean test log-loss (nats), evaluated by SoftStar".into(),
+        log_x: false,
+        log_y: false,
+        series: trained
+            .iter()
+            .map(|t| {
+                let finite = t.test.iter().any(|ev| ev.mean_log_loss.is_finite());
+                Series {
+                    name: if finite {
+                        label_of(t.method).to_owned()
+                    } else {
+                        format!("{} (no finite test log-loss)", label_of(t.method))
+                    },
+                    #[allow(clippy::cast_precision_loss, reason = "epoch numbers")]
+                    points: std::iter::once((0.0, at_theta0))
+                        .chain(
+                            t.test
+                                .iter()
+                                .enumerate()
+                                .map(|(e, ev)| ((e + 1) as f64, ev.mean_log_loss)),
+                        )
+                        .collect(),
+                }
+            })
+            .collect(),
+    }
+}
+
+/// `"[lower, upper] nats"` of an evaluation, with how many examples it could not evaluate.
+pub fn interval(e: &Evaluation) -> String {
+    let upper = if e.mean_log_loss_upper.is_finite() {
+        format!("{:.2}", e.mean_log_loss_upper)
+    } else {
+        "inf".to_owned()
+    };
+    let failed = if e.failed > 0 {
+        format!(", {} not evaluated", e.failed)
+    } else {
+        String::new()
+    };
+    format!("[{:.2}, {upper}] nats{failed}", e.mean_log_loss)
+}
+
+/// The report name of a method key.
+pub fn label_of(key: &str) -> &'static str {
+    Method::ALL
+        .iter()
+        .find(|m| m.key() == key)
+        .map_or("?", |m| m.label())
+}
+
+/// Every method's anytime estimate of `d_soft(goal)` on `what` (thesis Fig. 5.3).
+pub fn trace_chart(traces: &[Trace], what: &str, figure: &str) -> LineChart {
+    LineChart {
+        title: format!("Estimate of d_soft(goal) vs time on {what} (thesis {figure})"),
+        x_label: "seconds".into(),
+        y_label: "estimate of d_soft(goal) (nats)".into(),
+        log_x: true,
+        log_y: false,
+        series: traces
+            .iter()
+            .map(|t| Series {
+                name: t.method.clone(),
+                points: t.points.iter().map(|p| (p[0], p[1])).collect(),
+            })
+            .collect(),
     }
 }

@@ -4,6 +4,7 @@ mod astar;
 mod baselines;
 mod char;
 mod comparison;
+mod soccer;
 mod synthetic;
 
 use std::path::PathBuf;
@@ -23,6 +24,10 @@ pub struct Context {
     /// `--char-data DIR`: an Omniglot alphabet folder for the character experiment (default
     /// `<datasets>/omniglot-latin`).
     pub char_data: Option<PathBuf>,
+    /// `--statsbomb DIR` / `--metrica DIR`: the soccer experiment's event data (defaults
+    /// `<datasets>/statsbomb` and `<datasets>/metrica`; when only one is given, only it is used).
+    pub statsbomb: Option<PathBuf>,
+    pub metrica: Option<PathBuf>,
     /// Shared progress display; add bars with [`Context::spinner`] / [`Context::bar`].
     pub progress: MultiProgress,
 }
@@ -35,6 +40,8 @@ impl Context {
             out_dir,
             datasets_dir,
             char_data: None,
+            statsbomb: None,
+            metrica: None,
             progress: MultiProgress::new(),
         }
     }
@@ -115,7 +122,11 @@ pub trait Experiment {
 
 /// Every experiment, in report order.
 pub fn registry() -> Vec<Box<dyn Experiment>> {
-    vec![Box::new(synthetic::Synthetic), Box::new(char::Char)]
+    vec![
+        Box::new(synthetic::Synthetic),
+        Box::new(char::Char),
+        Box::new(soccer::Soccer),
+    ]
 }
 
 /// The experiments named by `--only` (all of them when `only` is empty), in registry order.

@@ -27,7 +27,6 @@ use super::comparison::{
     evaluate, train_method,
 };
 use super::{Context, Experiment, ExperimentReport};
-use crate::plot::{LineChart, Series};
 use crate::report::{fmt_count, fmt_seconds, thesis_f64};
 
 /// Seed of the split, the learner's shuffling and every sampling engine.
@@ -269,7 +268,8 @@ fn interpret(theta: &[f64], test: &[&Item]) -> Interpretation {
 /// largest probability `e^{-cost} / Z`), by A* with the process's admissible heuristic; `None`
 /// if it needs more than the plan's state limit.
 fn most_likely(item: &Item, theta: &[f64], plan: &Plan) -> Option<Vec<u8>> {
-    let (actions, _) = super::astar::least_cost_path(item.process(), theta, plan.planner_max_states)?;
+    let (actions, _) =
+        super::astar::least_cost_path(item.process(), theta, plan.planner_max_states)?;
     actions.iter().map(|&a| u8::try_from(a).ok()).collect()
 }
 
@@ -501,10 +501,12 @@ impl Experiment for Char {
             }
         };
         figure("char_test_logloss.svg", &|p| {
-            loss_chart(&trained, at_theta0.mean_log_loss).write_svg(p, (900, 560))
+            comparison::loss_chart(&trained, at_theta0.mean_log_loss, "Fig. 5.2 left")
+                .write_svg(p, (900, 560))
         });
         figure("char_inference_trace.svg", &|p| {
-            trace_chart(&traces, trace_item).write_svg(p, (900, 560))
+            comparison::trace_chart(&traces, &trace_item.label(), "Fig. 5.3 left")
+                .write_svg(p, (900, 560))
         });
         figure("char_stroke_order.svg", &|p| {
             let panels: Vec<strokes::Panel<'_>> = page_items
@@ -637,80 +639,6 @@ fn check_json(json: &serde_json::Value) -> Result<()> {
 }
 
 /// Test log-loss against epochs, from the shared starting weights (epoch 0).
-fn loss_chart(trained: &[Trained], at_theta0: f64) -> LineChart {
-    LineChart {
-        title: "Test log-loss per training epoch (thesis Fig. 5.2 left)".into(),
-        x_label: "epoch (0 = the shared starting weights)".into(),
-        y_label: "mean test log-loss (nats), evaluated by SoftStar".into(),
-        log_x: false,
-        log_y: false,
-        series: trained
-            .iter()
-            .map(|t| {
-                let finite = t.test.iter().any(|ev| ev.mean_log_loss.is_finite());
-                Series {
-                    name: if finite {
-                        label_of(t.method).to_owned()
-                    } else {
-                        format!("{} (no finite test log-loss)", label_of(t.method))
-                    },
-                    #[allow(clippy::cast_precision_loss, reason = "epoch numbers")]
-                    points: std::iter::once((0.0, at_theta0))
-                        .chain(
-                            t.test
-                                .iter()
-                                .enumerate()
-                                .map(|(e, ev)| ((e + 1) as f64, ev.mean_log_loss)),
-                        )
-                        .collect(),
-                }
-            })
-            .collect(),
-    }
-}
-
-/// `"[lower, upper] nats"` of an evaluation, with how many drawings it could not evaluate.
-fn interval(e: &Evaluation) -> String {
-    let upper = if e.mean_log_loss_upper.is_finite() {
-        format!("{:.2}", e.mean_log_loss_upper)
-    } else {
-        "inf".to_owned()
-    };
-    let failed = if e.failed > 0 {
-        format!(", {} not evaluated", e.failed)
-    } else {
-        String::new()
-    };
-    format!("[{:.2}, {upper}] nats{failed}", e.mean_log_loss)
-}
-
-fn label_of(key: &str) -> &'static str {
-    Method::ALL
-        .iter()
-        .find(|m| m.key() == key)
-        .map_or("?", |m| m.label())
-}
-
-fn trace_chart(traces: &[Trace], item: &Item) -> LineChart {
-    LineChart {
-        title: format!(
-            "Estimate of d_soft(goal) vs time on {} (thesis Fig. 5.3 left)",
-            item.label()
-        ),
-        x_label: "seconds".into(),
-        y_label: "estimate of d_soft(goal) (nats)".into(),
-        log_x: true,
-        log_y: false,
-        series: traces
-            .iter()
-            .map(|t| Series {
-                name: t.method.clone(),
-                points: t.points.iter().map(|p| (p[0], p[1])).collect(),
-            })
-            .collect(),
-    }
-}
-
 struct MarkdownInput<'a> {
     quick: bool,
     plan: &'a Plan,
@@ -814,7 +742,7 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         let fin = if fin.mean_log_loss.is_finite() {
             format!(
                 "{}{}",
-                interval(fin),
+                comparison::interval(fin),
                 if fin.unconverged > 0 {
                     format!(", {} unconverged", fin.unconverged)
                 } else {
@@ -827,7 +755,7 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         let _ = writeln!(
             s,
             "| {} | {}{} | {fin} | {} | {thesis} | {} |",
-            label_of(tr.method),
+            comparison::label_of(tr.method),
             losses.join(", "),
             if tr.error.is_some() {
                 format!("; stopped after epoch {}", tr.test.len())
@@ -840,7 +768,7 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
     }
     for tr in m.trained {
         if let Some(e) = &tr.error {
-            let _ = writeln!(s, "\n{} stopped: {e}", label_of(tr.method));
+            let _ = writeln!(s, "\n{} stopped: {e}", comparison::label_of(tr.method));
         }
     }
     // The comparison uses the final weights evaluated to SoftStar's tolerance, as certified
@@ -858,17 +786,17 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
             .zip(m.finals)
             .filter(|(t, _)| t.method != Method::SoftStar.key())
             .map(|(t, e)| {
-                let name = label_of(t.method);
+                let name = comparison::label_of(t.method);
                 if !e.mean_log_loss.is_finite() {
                     format!("{name}: no finite test log-loss (its weights could not be evaluated)")
                 } else if ss.mean_log_loss_upper < e.mean_log_loss {
-                    format!("{name} {}: worse, certified", interval(e))
+                    format!("{name} {}: worse, certified", comparison::interval(e))
                 } else if e.mean_log_loss_upper < ss.mean_log_loss {
-                    format!("{name} {}: better, certified", interval(e))
+                    format!("{name} {}: better, certified", comparison::interval(e))
                 } else {
                     format!(
                         "{name} {}: the intervals overlap, no certified difference",
-                        interval(e)
+                        comparison::interval(e)
                     )
                 }
             })
@@ -876,7 +804,7 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
         let _ = writeln!(
             s,
             "\nFinal weights, test log-loss by SoftStar to eps (mean over the drawings it could evaluate; lower end = SoftStar's estimate, upper end = estimate + its bound): SoftStar {}; {} (thesis: SoftStar lowest).\n",
-            interval(ss),
+            comparison::interval(ss),
             others.join("; ")
         );
     }
@@ -934,7 +862,7 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
             if c.source == "demonstrations" {
                 "demonstrations"
             } else {
-                label_of(c.source)
+                comparison::label_of(c.source)
             },
             c.draws,
             c.lifts,
