@@ -6,8 +6,9 @@
 //! ```
 //!
 //! Every weight is `W` (default 0.5) except the end transition's, `E` (default 5). With
+//! `--theta FILE` (a JSON array of 168 weights) the weights come from a file; with
 //! `--data DIR` (a StatsBomb or Metrica folder) it runs on the first possessions of the first
-//! match there instead; `--max-pops P` caps each run.
+//! match there instead; `--max-pops P` caps each run, `--batch-width W` sets SoftStar's batch width.
 
 use std::time::Instant;
 
@@ -18,8 +19,14 @@ fn main() {
     let (mut weight, mut end, mut eps) = (0.5f64, 5.0f64, 1e-2f64);
     let mut data: Option<std::path::PathBuf> = None;
     let mut max_pops: Option<u64> = None;
+    let mut batch_width = softstar::DEFAULT_BATCH_WIDTH;
+    let mut theta_file: Option<String> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
+        if a == "--theta" {
+            theta_file = Some(args.next().expect("a JSON file"));
+            continue;
+        }
         if a == "--data" {
             data = Some(args.next().expect("a folder").into());
             continue;
@@ -35,11 +42,18 @@ fn main() {
             "--end" => end = value(),
             "--eps" => eps = value(),
             "--max-pops" => max_pops = Some(value() as u64),
+            "--batch-width" => batch_width = value(),
             other => panic!("unknown argument {other}"),
         }
     }
     let mut theta = vec![weight; NUM_FEATURES];
     theta[domains_soccer::features::END] = end;
+    if let Some(f) = theta_file {
+        // A JSON array of 168 weights, e.g. `training[0].theta` of a soccer.json.
+        let text = std::fs::read_to_string(&f).expect("a readable file");
+        theta = serde_json::from_str(&text).expect("a JSON array of numbers");
+        assert_eq!(theta.len(), NUM_FEATURES, "168 weights");
+    }
     let grid = Grid::THESIS;
     let model = SoccerProcess::new(grid, 0).expect("a cell");
     let t0 = Instant::now();
@@ -47,6 +61,7 @@ fn main() {
     println!("tables in {:.3} s: {status:?}", t0.elapsed().as_secs_f64());
     let engine = SoftStarParams {
         max_pops,
+        batch_width,
         dive_steps: 200,
         ..SoftStarParams::new(eps)
     }

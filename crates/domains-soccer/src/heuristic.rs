@@ -39,6 +39,8 @@
 //! Per `theta`: the cost table, `cells x (A + 1)` entries (`O(cells * A)`, ~40 ms on the
 //! thesis's grid); the chain, `O(cells^2)` per sweep. Per state: O(1).
 
+use std::cell::RefCell;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, PoisonError, RwLock};
 
 use crate::features::{self, GEOMETRIC, INV_TURN, NUM_FEATURES, SHARED, TURN, index_in_group};
@@ -66,7 +68,7 @@ const SWEEP_TOLERANCE: f64 = 1e-13;
 /// Per-`theta` tables.
 #[derive(Debug)]
 pub(crate) struct Table {
-    theta_bits: Vec<u64>,
+    theta: Vec<f64>,
     cells: usize,
     actions: usize,
     /// `base[cell * (actions + 1) + a]`: the cost of `a` from `cell` without its turn terms;
@@ -98,13 +100,20 @@ fn min_turn_term(alpha: f64, beta: f64) -> f64 {
 }
 
 impl Table {
+    /// Whether this table is `theta`'s. Compared as numbers (`-0.0 == 0.0` gives the same costs;
+    /// tables are only built for finite weights, so no `NaN` is involved).
+    #[allow(
+        clippy::float_cmp,
+        reason = "exact equality of the weights is what is asked"
+    )]
     fn matches(&self, theta: &[f64]) -> bool {
-        self.theta_bits.len() == theta.len()
+        // Without early exit, so the comparison vectorises (it runs twice per generated state).
+        self.theta.len() == theta.len()
             && self
-                .theta_bits
+                .theta
                 .iter()
                 .zip(theta)
-                .all(|(b, t)| *b == t.to_bits())
+                .fold(true, |same, (a, b)| same & (a == b))
     }
 
     fn build(shared: &Shared, theta: &[f64]) -> Self {
@@ -138,7 +147,7 @@ impl Table {
             row[actions] = end_cost;
         }
         let mut table = Self {
-            theta_bits: theta.iter().map(|t| t.to_bits()).collect(),
+            theta: theta.to_vec(),
             cells,
             actions,
             base,
@@ -267,31 +276,68 @@ impl Table {
 }
 
 /// The per-`theta` table of a pitch model, rebuilt when `theta` changes.
-#[derive(Debug, Default)]
+///
+/// Lookups happen twice per generated state (a cost and a heuristic value), 1,434 times per
+/// expansion, from every thread of a parallel learner: behind a shared lock they took a third of
+/// SoftStar's time (the lock's counter bounces between cores). So each thread keeps its own
+/// handle on the last table it used, found without any shared write; the lock is taken only
+/// when `theta` changes. A cache is told apart from others by a process-wide id (not its
+/// address, which a later cache may reuse).
+#[derive(Debug)]
 pub(crate) struct Cache {
+    id: u64,
     slot: RwLock<Option<Arc<Table>>>,
 }
 
+impl Default for Cache {
+    fn default() -> Self {
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        Self {
+            id: NEXT.fetch_add(1, Ordering::Relaxed),
+            slot: RwLock::new(None),
+        }
+    }
+}
+
+thread_local! {
+    /// This thread's last `(cache id, table)`.
+    static LAST: RefCell<Option<(u64, Arc<Table>)>> = const { RefCell::new(None) };
+}
+
 impl Cache {
-    /// Runs `f` on the table of `theta` (length [`NUM_FEATURES`], finite), building it first if
-    /// the cached one is for another `theta`.
+    /// Runs `f` on the table of `theta`, building it first if no table for `theta` is cached;
+    /// `None` if `theta` is not [`NUM_FEATURES`] finite weights.
     pub(crate) fn with<R>(
         &self,
         process: &SoccerProcess,
         theta: &[f64],
         f: impl FnOnce(&Table) -> R,
-    ) -> R {
-        debug_assert_eq!(theta.len(), NUM_FEATURES);
-        {
-            let guard = self.slot.read().unwrap_or_else(PoisonError::into_inner);
-            if let Some(table) = guard.as_ref().filter(|t| t.matches(theta)) {
-                return f(table);
-            }
+    ) -> Option<R> {
+        // The fast path borrows this thread's table in place (no reference count touched).
+        let mut f = Some(f);
+        let hit = LAST.with(|last| match last.borrow().as_ref() {
+            Some((id, t)) if *id == self.id && t.matches(theta) => f.take().map(|f| f(t)),
+            _ => None,
+        });
+        if hit.is_some() {
+            return hit;
         }
-        let table = Arc::new(Table::build(process.shared(), theta));
+        let f = f?;
+        if theta.len() != NUM_FEATURES || !theta.iter().all(|t| t.is_finite()) {
+            return None;
+        }
+        let shared = {
+            let guard = self.slot.read().unwrap_or_else(PoisonError::into_inner);
+            guard.as_ref().filter(|t| t.matches(theta)).map(Arc::clone)
+        };
+        let table = shared.unwrap_or_else(|| {
+            let built = Arc::new(Table::build(process.shared(), theta));
+            *self.slot.write().unwrap_or_else(PoisonError::into_inner) = Some(Arc::clone(&built));
+            built
+        });
         let out = f(&table);
-        *self.slot.write().unwrap_or_else(PoisonError::into_inner) = Some(table);
-        out
+        LAST.with(|last| *last.borrow_mut() = Some((self.id, table)));
+        Some(out)
     }
 }
 
@@ -312,15 +358,12 @@ impl SoccerProcess {
     /// The heuristic table's verdicts for `theta` (length 168, finite), at this process's start.
     #[must_use]
     pub fn heuristic_status(&self, theta: &[f64]) -> Option<HeuristicStatus> {
-        if theta.len() != NUM_FEATURES || !theta.iter().all(|t| t.is_finite()) {
-            return None;
-        }
         let cell = self.shared().cells[usize::from(ioc_core::StateSpace::start(self).cur())];
-        Some(self.shared().cache.with(self, theta, |t| HeuristicStatus {
+        self.shared().cache.with(self, theta, |t| HeuristicStatus {
             abstraction_certified: t.certified,
             unit_bounded: t.unit_bounded,
             start_abstraction: t.heuristic(HeuristicKind::Abstraction, cell),
             start_thesis: t.heuristic(HeuristicKind::Thesis, cell),
-        }))
+        })
     }
 }

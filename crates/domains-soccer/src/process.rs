@@ -271,14 +271,12 @@ impl SoccerProcess {
             self.features(&s, a, &mut f);
             f.iter().zip(theta).map(|(x, t)| x * t).sum()
         };
-        if theta.len() != NUM_FEATURES || !theta.iter().all(|t| t.is_finite()) {
-            return direct();
-        }
         let (q, o) = self.positions(s);
         let cell = self.shared.cells[usize::from(s.cur)];
         self.shared
             .cache
             .with(self, theta, |t| t.cost(&self.shared, q, o, cell, a))
+            .unwrap_or_else(direct)
     }
 }
 
@@ -350,13 +348,12 @@ impl CostToGoBound for SoccerProcess {
         if s.is_goal() {
             return 0.0;
         }
-        if theta.len() != NUM_FEATURES || !theta.iter().all(|t| t.is_finite()) {
-            return f64::NEG_INFINITY;
-        }
         let cell = self.shared.cells[usize::from(s.cur)];
         let kind = self.heuristic;
+        // Weights that are not 168 finite numbers: `-inf` is always admissible.
         self.shared
             .cache
             .with(self, theta, |t| t.heuristic(kind, cell))
+            .unwrap_or(f64::NEG_INFINITY)
     }
 }
