@@ -106,6 +106,10 @@ impl Table {
         clippy::float_cmp,
         reason = "exact equality of the weights is what is asked"
     )]
+    #[allow(
+        clippy::needless_bitwise_bool,
+        reason = "no early exit, so the comparison vectorises"
+    )]
     fn matches(&self, theta: &[f64]) -> bool {
         // Without early exit, so the comparison vectorises (it runs twice per generated state).
         self.theta.len() == theta.len()
