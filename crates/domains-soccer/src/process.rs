@@ -356,4 +356,21 @@ impl CostToGoBound for SoccerProcess {
             .with(self, theta, |t| t.heuristic(kind, cell))
             .unwrap_or(f64::NEG_INFINITY)
     }
+
+    /// `-ln` of the weight of ending at once: the end transition and the shots (each leads
+    /// straight to the goal), an upper bound on `h_soft` that SoftStar counts towards its lower
+    /// estimate of `Z` for unexpanded states. Six cost lookups.
+    fn cost_to_go_upper_bound(&self, s: &SoccerState, theta: &[f64]) -> f64 {
+        if s.is_goal() {
+            return 0.0;
+        }
+        let grid = &self.shared.grid;
+        let mut mass = ioc_core::numerics::LogSumExp::new();
+        mass.add(-self.tabulated_cost(*s, self.end_action(), theta));
+        for a in 4 * grid.num_cells()..grid.num_actions() {
+            mass.add(-self.tabulated_cost(*s, a as CoreAction, theta));
+        }
+        let up = -mass.value();
+        if up.is_nan() { f64::INFINITY } else { up }
+    }
 }

@@ -72,7 +72,8 @@ proptest! {
     }
 }
 
-/// On reduced grids: both heuristics are below exact `h_soft` at every state, the abstraction
+/// On reduced grids: both heuristics are below exact `h_soft` at every state and the upper bound
+/// (ending at once) above it, the abstraction
 /// bound at least as tight as the thesis's wherever both hold, and SoftStar matches exact `ln Z`
 /// and expected features.
 #[test]
@@ -107,6 +108,11 @@ fn heuristics_are_admissible_and_softstar_matches_exact() {
                 assert!(
                     h <= truth + 1e-9,
                     "{cols}x{rows} scale {scale} {s:?}: abstraction {h} > h_soft {truth}"
+                );
+                let up = p.cost_to_go_upper_bound(s, &theta);
+                assert!(
+                    up >= truth - 1e-9,
+                    "{cols}x{rows} scale {scale} {s:?}: upper bound {up} < h_soft {truth}"
                 );
                 let h1 = thesis.cost_to_go_bound(s, &theta);
                 assert!(

@@ -99,6 +99,15 @@ pub trait CostToGoBound: StateSpace {
     /// `h_hat(s)` under cost weights `theta`. Returning `0.0` is always admissible when all
     /// path masses from `s` are at most 1; `f64::NEG_INFINITY` is always admissible.
     fn cost_to_go_bound(&self, s: &Self::State, theta: &[f64]) -> f64;
+
+    /// An *upper* bound `h_up(s) >= h_soft(s)`: `e^{-h_up(s)}` is at most the total weight of
+    /// the paths from `s` to a goal (e.g. the cost of ending at once, where a domain allows it).
+    /// The default, `+inf`, claims nothing. Engines may use it to raise their lower estimate of
+    /// `Z` (SoftStar, when no expected features are asked for, counts `e^{-h_up}` of goal
+    /// mass for every unexpanded state).
+    fn cost_to_go_upper_bound(&self, _s: &Self::State, _theta: &[f64]) -> f64 {
+        f64::INFINITY
+    }
 }
 
 /// A lower bound `d_hat(s) <= d_soft(s)` on the soft distance from the start, guiding the

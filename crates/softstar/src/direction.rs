@@ -18,6 +18,10 @@ pub(crate) trait Direction: Sync {
     fn neighbours(&self, s: &Self::State, out: &mut Vec<Transition<Self::State>>);
     /// Admissible lower bound on the soft cost from `s` to the target in this direction.
     fn heuristic(&self, s: &Self::State) -> f64;
+    /// `ln` of a lower bound on the target mass of the paths from `s` (`-inf`: none known).
+    fn goal_mass_lower(&self, _s: &Self::State) -> f64 {
+        f64::NEG_INFINITY
+    }
     /// Cost of the forward transition behind the edge `s -> tr.next` of this direction.
     fn cost(&self, s: &Self::State, tr: &Transition<Self::State>) -> f64;
     /// Features of the forward transition behind the edge `s -> tr.next`.
@@ -55,6 +59,16 @@ impl<G: Model> Direction for Forward<'_, G> {
             self.graph.cost_to_go_bound(s, self.theta)
         } else {
             0.0
+        }
+    }
+    /// From the graph's upper bound on the cost-to-go (guided searches only: the unguided
+    /// baseline uses no domain knowledge).
+    fn goal_mass_lower(&self, s: &G::State) -> f64 {
+        if self.guided {
+            let up = self.graph.cost_to_go_upper_bound(s, self.theta);
+            if up.is_nan() { f64::NEG_INFINITY } else { -up }
+        } else {
+            f64::NEG_INFINITY
         }
     }
     fn cost(&self, s: &G::State, tr: &Transition<G::State>) -> f64 {

@@ -288,10 +288,15 @@ impl<'d, D: Direction> Search<'d, D> {
         self.h_hat.push(h);
         let target = self.dir.is_target(&s);
         self.target.push(target);
+        // A target's empty path; elsewhere what the domain guarantees (`-inf` by default),
+        // but only when no expected features are asked for: those come from explored paths,
+        // so the estimate they are normalised against must be too.
         let low = if target && self.dir.target_is_terminal() {
             0.0
-        } else {
+        } else if target || self.cfg.expected_features {
             f64::NEG_INFINITY
+        } else {
+            self.dir.goal_mass_lower(&s)
         };
         self.h_low.push(low);
         self.log_gap.push(Self::gap(h, low));

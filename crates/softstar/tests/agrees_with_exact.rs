@@ -10,25 +10,34 @@ use ioc_core::{
 use proptest::prelude::*;
 use softstar::{Error, SoftStarParams};
 
-/// An explicit graph guided by `alpha` times the exact soft values in both directions.
+/// An explicit graph guided by `alpha` times the exact soft values in both directions, with
+/// the upper bound `h_soft + slack` on the cost-to-go (`slack = inf`: none).
 struct Scaled<'a> {
     graph: &'a ExplicitGraph,
     h: Vec<f64>,
     d: Vec<f64>,
+    up: Vec<f64>,
 }
 
 impl<'a> Scaled<'a> {
-    fn new(graph: &'a ExplicitGraph, exact: &ExactSolution<u32>, alpha: f64) -> Self {
+    fn with_upper(
+        graph: &'a ExplicitGraph,
+        exact: &ExactSolution<u32>,
+        alpha: f64,
+        slack: f64,
+    ) -> Self {
         let n = graph.num_nodes();
         let mut h = vec![f64::INFINITY; n];
         let mut d = vec![f64::INFINITY; n];
+        let mut up = vec![f64::INFINITY; n];
         for (i, s) in exact.states.iter().enumerate() {
             // alpha * v is admissible for v >= 0; a negative soft value is kept as it is.
             let scale = |v: f64| if v > 0.0 { alpha * v } else { v };
             h[*s as usize] = scale(exact.h_soft[i]);
             d[*s as usize] = scale(exact.d_soft[i]);
+            up[*s as usize] = exact.h_soft[i] + slack;
         }
-        Self { graph, h, d }
+        Self { graph, h, d, up }
     }
 }
 
@@ -65,6 +74,9 @@ impl TransitionFeatures for Scaled<'_> {
 impl CostToGoBound for Scaled<'_> {
     fn cost_to_go_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
         self.h[*s as usize]
+    }
+    fn cost_to_go_upper_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
+        self.up[*s as usize]
     }
 }
 impl CostFromStartBound for Scaled<'_> {
@@ -108,6 +120,11 @@ fn batch_width() -> impl Strategy<Value = f64> {
     ]
 }
 
+/// Slack of the upper bound on the cost-to-go: none (`inf`), exact, or loose.
+fn upper_slack() -> impl Strategy<Value = f64> {
+    prop_oneof![Just(f64::INFINITY), Just(0.0), 0.0f64..3.0]
+}
+
 /// Greedy dive lengths: off, and on (see `SoftStarParams::dive_steps`).
 fn dive() -> impl Strategy<Value = usize> {
     prop_oneof![Just(0usize), 1usize..400]
@@ -137,11 +154,11 @@ proptest! {
     /// At eps = 1e-9 forward and bidirectional SoftStar match exact ln Z within 1e-6 and the
     /// expected feature counts within 1e-6 relative.
     #[test]
-    fn tight_tolerance_matches_exact((seed, p, alpha) in params(), width in batch_width(), dive in dive()) {
+    fn tight_tolerance_matches_exact((seed, p, alpha) in params(), width in batch_width(), dive in dive(), slack in upper_slack()) {
         let graph = random_graph(seed, p);
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
-        let guided = Scaled::new(&graph, &exact, alpha);
+        let guided = Scaled::with_upper(&graph, &exact, alpha, slack);
         let mut sweeping = SoftStarParams::new(1e-9);
         sweeping.batch_width = width;
         sweeping.dive_steps = dive;
@@ -162,11 +179,11 @@ proptest! {
     /// At any tolerance the reported bound covers the true error, the estimate is a lower
     /// bound, and a converged run is within eps; beam search never claims a bound it lacks.
     #[test]
-    fn bound_covers_true_error((seed, p, alpha) in params(), eps in 1e-6f64..2.0, beam in 1usize..20, width in batch_width(), dive in dive()) {
+    fn bound_covers_true_error((seed, p, alpha) in params(), eps in 1e-6f64..2.0, beam in 1usize..20, width in batch_width(), dive in dive(), slack in upper_slack()) {
         let graph = random_graph(seed, p);
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
-        let guided = Scaled::new(&graph, &exact, alpha);
+        let guided = Scaled::with_upper(&graph, &exact, alpha, slack);
         let mut settings = SoftStarParams::new(eps);
         settings.expected_features = false;
         settings.batch_width = width;

@@ -186,7 +186,9 @@ impl Evaluation {
     }
 }
 
-/// Test log-loss of `theta` over `items`, with SoftStar; in parallel.
+/// Test log-loss of `theta` over `items`, with SoftStar (configure it without expected features:
+/// the loss needs only `ln Z`, and then a domain's upper bound on the cost-to-go may tighten
+/// the estimate); in parallel.
 pub fn evaluate<I: TestCase>(
     items: &[&I],
     engine: &softstar::SoftStar,
@@ -194,7 +196,7 @@ pub fn evaluate<I: TestCase>(
 ) -> Evaluation {
     let terms: Vec<Term> = items
         .par_iter()
-        .map(|item| loss_term(*item, engine.infer(item.example().graph(), theta), theta))
+        .map(|item| loss_term(*item, engine.run(item.example().graph(), theta), theta))
         .collect();
     Evaluation::of(&terms)
 }
@@ -444,7 +446,7 @@ pub fn convergence<I: TestCase>(
     let mut terms = Vec::new();
     for item in test {
         let started = Instant::now();
-        let answer = engine.infer(item.example().graph(), theta);
+        let answer = engine.run(item.example().graph(), theta);
         seconds.push(started.elapsed().as_secs_f64());
         terms.push(loss_term(*item, answer, theta));
         bar.inc(1);

@@ -360,11 +360,12 @@ impl<D: Direction> Search<'_, D> {
             }
         }
         // Columns: targets 1 (reverse searches' targets are not terminal, so `h_low` may not
-        // say so), unexpanded states 0, as in `backward_values`.
+        // say so), unexpanded states 0, as in `backward_values` (a domain's lower bound on
+        // their goal mass is left out: these are the values of explored paths, whose features
+        // are known). Rows started from bounds that counted it converge down to the same fixed
+        // point.
         for q in sc.rows.len()..sc.pos_id.len() {
-            if sc.target[q] {
-                sc.low[q] = 0.0;
-            }
+            sc.low[q] = if sc.target[q] { 0.0 } else { f64::NEG_INFINITY };
         }
         for sweep in 0.. {
             let mut change: f64 = 0.0;

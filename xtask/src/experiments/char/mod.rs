@@ -149,9 +149,15 @@ impl TestCase for Item {
 
 /// SoftStar to `eps`, stopped after `max_pops` expansions (if any) or `cap` seconds (a safety
 /// net far above what the work cap takes, so it does not decide results).
-fn softstar(eps: f64, max_pops: Option<u64>, cap: f64) -> Result<softstar::SoftStar> {
+fn softstar(
+    eps: f64,
+    max_pops: Option<u64>,
+    cap: f64,
+    expected_features: bool,
+) -> Result<softstar::SoftStar> {
     SoftStarParams {
         max_pops,
+        expected_features,
         time_limit: Some(Plan::cap(cap)),
         dive_steps: DIVE_STEPS,
         ..SoftStarParams::new(eps)
@@ -359,6 +365,7 @@ impl Experiment for Char {
             EPSILON,
             Some(plan.eval_max_pops),
             10.0 * plan.eval_cap_seconds,
+            false,
         )?;
         let checkpoints = ctx.out_dir.join("char-checkpoints");
         std::fs::create_dir_all(&checkpoints)
@@ -370,6 +377,7 @@ impl Experiment for Char {
             EPSILON,
             Some(plan.softstar_max_pops),
             10.0 * plan.train_cap_seconds,
+            true,
         )?;
         let train_plan = plan.train_plan();
         let soft = train_method(
@@ -450,12 +458,12 @@ impl Experiment for Char {
             ctx,
             &test,
             &theta,
-            &softstar(EPSILON, None, plan.convergence_cap_seconds)?,
+            &softstar(EPSILON, None, plan.convergence_cap_seconds, false)?,
         );
         // The final comparison: every method's last weights by SoftStar run to its tolerance
         // (no work cap; the convergence cap as a safety net), as SoftStar's own were above.
         let spinner = ctx.spinner("final test log-loss of the baselines' weights");
-        let full_eval = softstar(EPSILON, None, plan.convergence_cap_seconds)?;
+        let full_eval = softstar(EPSILON, None, plan.convergence_cap_seconds, false)?;
         let finals: Vec<Evaluation> = trained
             .iter()
             .map(|t| {

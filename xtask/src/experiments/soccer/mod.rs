@@ -118,9 +118,14 @@ impl Plan {
 
 /// SoftStar to `eps` with the dive, stopped after `max_pops` expansions (if any) or `cap`
 /// seconds (a safety net).
-fn softstar(max_pops: Option<u64>, cap: f64) -> Result<softstar::SoftStar> {
+fn softstar(
+    max_pops: Option<u64>,
+    cap: f64,
+    expected_features: bool,
+) -> Result<softstar::SoftStar> {
     SoftStarParams {
         max_pops,
+        expected_features,
         time_limit: Some(Duration::from_secs_f64(cap)),
         dive_steps: DIVE_STEPS,
         ..SoftStarParams::new(EPSILON)
@@ -334,14 +339,22 @@ impl Experiment for Soccer {
             test_game.source
         ));
 
-        let eval = softstar(Some(plan.eval_max_pops), 10.0 * plan.trace_cap_seconds)?;
+        let eval = softstar(
+            Some(plan.eval_max_pops),
+            10.0 * plan.trace_cap_seconds,
+            false,
+        )?;
         let checkpoints = ctx.out_dir.join("soccer-checkpoints");
         std::fs::create_dir_all(&checkpoints)
             .with_context(|| format!("creating {}", checkpoints.display()))?;
         let ckpt = |m: Method| checkpoints.join(format!("{}.postcard", m.key()));
         let at_theta0 = evaluate(&test, &eval, &theta0());
         let train_plan = plan.train_plan();
-        let ss = softstar(Some(plan.softstar_max_pops), 10.0 * plan.train_cap_seconds)?;
+        let ss = softstar(
+            Some(plan.softstar_max_pops),
+            10.0 * plan.train_cap_seconds,
+            true,
+        )?;
         let soft = train_method(
             ctx,
             Method::SoftStar,
@@ -397,7 +410,7 @@ impl Experiment for Soccer {
                 seed: SEED,
             },
         )?;
-        let full_eval = softstar(None, plan.convergence_cap_seconds)?;
+        let full_eval = softstar(None, plan.convergence_cap_seconds, false)?;
         let conv = comparison::convergence(ctx, &test, &theta, &full_eval);
         let spinner = ctx.spinner("final test log-loss of the baselines' weights");
         let finals: Vec<Evaluation> = trained
