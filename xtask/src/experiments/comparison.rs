@@ -542,3 +542,99 @@ pub fn trace_chart(traces: &[Trace], what: &str, figure: &str) -> LineChart {
             .collect(),
     }
 }
+
+/// Trains both sampling baselines (equal compute: `seconds` per inference), after SoftStar.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the shared inputs of both experiments' training runs"
+)]
+pub fn train_baselines<I: TestCase>(
+    ctx: &Context,
+    seconds: f64,
+    seed: u64,
+    train: &[Example<I::Graph>],
+    test: &[&I],
+    eval: &softstar::SoftStar,
+    plan: &TrainPlan,
+    checkpoint: &dyn Fn(Method) -> std::path::PathBuf,
+) -> Result<[Trained; 2]>
+where
+    I::Graph: Clone,
+{
+    let (hvi, amax) = baselines(seconds, seed)?;
+    let hvi_run = train_method(
+        ctx,
+        Method::HeuristicSampling,
+        &hvi,
+        train,
+        test,
+        eval,
+        plan,
+        &checkpoint(Method::HeuristicSampling),
+    );
+    let amax_run = train_method(
+        ctx,
+        Method::ApproxMaxEnt,
+        &amax,
+        train,
+        test,
+        eval,
+        plan,
+        &checkpoint(Method::ApproxMaxEnt),
+    );
+    Ok([hvi_run, amax_run])
+}
+
+/// What both experiments measure after training, under SoftStar's learned `theta`: the
+/// inference trace on one seeded random test example, SoftStar's convergence over the test set
+/// (with `full_eval`: no work cap, a time cap as safety net), and the final comparison — every
+/// method's weights evaluated by `full_eval` (SoftStar's own from the convergence runs).
+pub struct AfterTraining<'a, I> {
+    pub trace_item: &'a I,
+    pub traces: Vec<Trace>,
+    pub conv: Convergence,
+    pub finals: Vec<Evaluation>,
+}
+
+/// See [`AfterTraining`].
+pub fn after_training<'a, I: TestCase>(
+    ctx: &Context,
+    test: &[&'a I],
+    trained: &[Trained],
+    full_eval: &softstar::SoftStar,
+    plan: &TracePlan,
+) -> Result<AfterTraining<'a, I>> {
+    use rand::SeedableRng;
+    use rand::seq::IndexedRandom;
+    let theta = &trained[0].theta;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(plan.seed);
+    let trace_item = *test
+        .choose(&mut rng)
+        .ok_or_else(|| anyhow::anyhow!("no test example"))?;
+    let traces = traces(
+        ctx,
+        &trace_item.label(),
+        trace_item.example().graph(),
+        theta,
+        plan,
+    )?;
+    let conv = convergence(ctx, test, theta, full_eval);
+    let spinner = ctx.spinner("final test log-loss of the baselines' weights");
+    let finals = trained
+        .iter()
+        .map(|t| {
+            if t.method == Method::SoftStar.key() {
+                conv.evaluation.clone()
+            } else {
+                evaluate(test, full_eval, &t.theta)
+            }
+        })
+        .collect();
+    spinner.finish_and_clear();
+    Ok(AfterTraining {
+        trace_item,
+        traces,
+        conv,
+        finals,
+    })
+}

@@ -13,9 +13,6 @@ use std::time::{Duration, Instant};
 use anyhow::{Context as _, Result, anyhow};
 use domains_char::{CharProcess, FEATURE_NAMES, NUM_FEATURES};
 use ioc_core::{Example, InferenceEngine};
-use rand::SeedableRng;
-use rand::seq::IndexedRandom;
-use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
@@ -414,39 +411,23 @@ impl Experiment for Char {
         ];
         spinner.finish_and_clear();
 
-        let hvi_run = train_method(
+        let [hvi_run, amax_run] = comparison::train_baselines(
             ctx,
-            Method::HeuristicSampling,
-            &hvi,
+            baseline_cap,
+            SEED,
             &train,
             &test,
             &eval,
             &train_plan,
-            &ckpt(Method::HeuristicSampling),
-        );
-        let amax_run = train_method(
-            ctx,
-            Method::ApproxMaxEnt,
-            &amax,
-            &train,
-            &test,
-            &eval,
-            &train_plan,
-            &ckpt(Method::ApproxMaxEnt),
-        );
+            &ckpt,
+        )?;
         let trained = [soft, hvi_run, amax_run];
         let theta = trained[0].theta.clone();
-
-        // One seeded random test drawing for the inference-efficiency trace.
-        let mut rng = ChaCha8Rng::seed_from_u64(SEED);
-        let trace_item = *test
-            .choose(&mut rng)
-            .ok_or_else(|| anyhow!("no test drawing"))?;
-        let traces = comparison::traces(
+        let after = comparison::after_training(
             ctx,
-            &trace_item.label(),
-            trace_item.process(),
-            &theta,
+            &test,
+            &trained,
+            &softstar(EPSILON, None, plan.convergence_cap_seconds, false)?,
             &TracePlan {
                 cap_seconds: plan.trace_cap_seconds,
                 dive_steps: DIVE_STEPS,
@@ -454,27 +435,8 @@ impl Experiment for Char {
                 seed: SEED,
             },
         )?;
-        let conv = comparison::convergence(
-            ctx,
-            &test,
-            &theta,
-            &softstar(EPSILON, None, plan.convergence_cap_seconds, false)?,
-        );
-        // The final comparison: every method's last weights by SoftStar run to its tolerance
-        // (no work cap; the convergence cap as a safety net), as SoftStar's own were above.
-        let spinner = ctx.spinner("final test log-loss of the baselines' weights");
-        let full_eval = softstar(EPSILON, None, plan.convergence_cap_seconds, false)?;
-        let finals: Vec<Evaluation> = trained
-            .iter()
-            .map(|t| {
-                if t.method == Method::SoftStar.key() {
-                    conv.evaluation.clone()
-                } else {
-                    evaluate(&test, &full_eval, &t.theta)
-                }
-            })
-            .collect();
-        spinner.finish_and_clear();
+        let (trace_item, traces, conv, finals) =
+            (after.trace_item, after.traces, after.conv, after.finals);
         let interp = interpret(&theta, &test);
 
         // The stroke-order page: the first test drawing of each character.

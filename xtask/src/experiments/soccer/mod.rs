@@ -15,7 +15,7 @@ use anyhow::{Context as _, Result, anyhow};
 use domains_soccer::{ActionKind, NUM_FEATURES, PitchPoint, SoccerProcess, feature_name};
 use ioc_core::{Example, StateSpace, TransitionFeatures};
 use rand::SeedableRng;
-use rand::seq::{IndexedRandom, SliceRandom};
+use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -370,39 +370,23 @@ impl Experiment for Soccer {
             "  baselines get {} per inference (SoftStar's mean in training)",
             fmt_seconds(baseline_cap)
         ));
-        let (hvi, amax) = comparison::baselines(baseline_cap, SEED)?;
-        let hvi_run = train_method(
+        let [hvi_run, amax_run] = comparison::train_baselines(
             ctx,
-            Method::HeuristicSampling,
-            &hvi,
+            baseline_cap,
+            SEED,
             &train,
             &test,
             &eval,
             &train_plan,
-            &ckpt(Method::HeuristicSampling),
-        );
-        let amax_run = train_method(
-            ctx,
-            Method::ApproxMaxEnt,
-            &amax,
-            &train,
-            &test,
-            &eval,
-            &train_plan,
-            &ckpt(Method::ApproxMaxEnt),
-        );
+            &ckpt,
+        )?;
         let trained = [soft, hvi_run, amax_run];
         let theta = trained[0].theta.clone();
-
-        let mut rng = ChaCha8Rng::seed_from_u64(SEED);
-        let trace_item = *test
-            .choose(&mut rng)
-            .ok_or_else(|| anyhow!("no test possession"))?;
-        let traces = comparison::traces(
+        let after = comparison::after_training(
             ctx,
-            &trace_item.label(),
-            trace_item.example.graph(),
-            &theta,
+            &test,
+            &trained,
+            &softstar(None, plan.convergence_cap_seconds, false)?,
             &TracePlan {
                 cap_seconds: plan.trace_cap_seconds,
                 dive_steps: DIVE_STEPS,
@@ -410,20 +394,8 @@ impl Experiment for Soccer {
                 seed: SEED,
             },
         )?;
-        let full_eval = softstar(None, plan.convergence_cap_seconds, false)?;
-        let conv = comparison::convergence(ctx, &test, &theta, &full_eval);
-        let spinner = ctx.spinner("final test log-loss of the baselines' weights");
-        let finals: Vec<Evaluation> = trained
-            .iter()
-            .map(|t| {
-                if t.method == Method::SoftStar.key() {
-                    conv.evaluation.clone()
-                } else {
-                    evaluate(&test, &full_eval, &t.theta)
-                }
-            })
-            .collect();
-        spinner.finish_and_clear();
+        let (trace_item, traces, conv, finals) =
+            (after.trace_item, after.traces, after.conv, after.finals);
         let interp = interpret(&model, &theta);
 
         // The pitch figure: the first test possessions (in test order) with at least 3 actions.
