@@ -365,12 +365,18 @@ impl CostToGoBound for SoccerProcess {
             return 0.0;
         }
         let grid = &self.shared.grid;
-        let mut mass = ioc_core::numerics::LogSumExp::new();
-        mass.add(-self.tabulated_cost(*s, self.end_action(), theta));
-        for a in 4 * grid.num_cells()..grid.num_actions() {
-            mass.add(-self.tabulated_cost(*s, a as CoreAction, theta));
-        }
-        let up = -mass.value();
-        if up.is_nan() { f64::INFINITY } else { up }
+        let (q, o) = self.positions(*s);
+        let cell = self.shared.cells[usize::from(s.cur)];
+        // One table lookup for the six costs (this runs once per discovered state).
+        let up = self.shared.cache.with(self, theta, |t| {
+            let mut mass = ioc_core::numerics::LogSumExp::new();
+            mass.add(-t.cost(&self.shared, q, o, cell, self.end_action()));
+            for a in 4 * grid.num_cells()..grid.num_actions() {
+                mass.add(-t.cost(&self.shared, q, o, cell, a as CoreAction));
+            }
+            -mass.value()
+        });
+        // Weights that are not 168 finite numbers: `+inf` claims nothing.
+        up.filter(|u| !u.is_nan()).unwrap_or(f64::INFINITY)
     }
 }

@@ -543,29 +543,48 @@ pub fn trace_chart(traces: &[Trace], what: &str, figure: &str) -> LineChart {
     }
 }
 
-/// Trains both sampling baselines (equal compute: `seconds` per inference), after SoftStar.
+/// SoftStar to `eps` after a greedy dive of `dive_steps`, stopped after `max_pops` expansions
+/// (if any) or `cap` seconds (a safety net), with or without expected features (evaluations
+/// need only `ln Z`).
+pub fn softstar_engine(
+    eps: f64,
+    dive_steps: usize,
+    max_pops: Option<u64>,
+    cap: f64,
+    expected_features: bool,
+) -> Result<softstar::SoftStar> {
+    SoftStarParams {
+        max_pops,
+        expected_features,
+        time_limit: Some(Duration::from_secs_f64(cap)),
+        dive_steps,
+        ..SoftStarParams::new(eps)
+    }
+    .validate()
+    .map_err(|e| anyhow::anyhow!("SoftStar parameters: {e}"))
+}
+
+/// Trains both sampling baselines (built by [`baselines`]), after SoftStar.
 #[allow(
     clippy::too_many_arguments,
     reason = "the shared inputs of both experiments' training runs"
 )]
 pub fn train_baselines<I: TestCase>(
     ctx: &Context,
-    seconds: f64,
-    seed: u64,
+    (hvi, amax): (&softvi::HeuristicVi, &softvi::ApproxMaxEnt),
     train: &[Example<I::Graph>],
     test: &[&I],
     eval: &softstar::SoftStar,
     plan: &TrainPlan,
     checkpoint: &dyn Fn(Method) -> std::path::PathBuf,
-) -> Result<[Trained; 2]>
+) -> [Trained; 2]
 where
     I::Graph: Clone,
 {
-    let (hvi, amax) = baselines(seconds, seed)?;
     let hvi_run = train_method(
         ctx,
         Method::HeuristicSampling,
-        &hvi,
+        hvi,
         train,
         test,
         eval,
@@ -575,14 +594,14 @@ where
     let amax_run = train_method(
         ctx,
         Method::ApproxMaxEnt,
-        &amax,
+        amax,
         train,
         test,
         eval,
         plan,
         &checkpoint(Method::ApproxMaxEnt),
     );
-    Ok([hvi_run, amax_run])
+    [hvi_run, amax_run]
 }
 
 /// What both experiments measure after training, under SoftStar's learned `theta`: the

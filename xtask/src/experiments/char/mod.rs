@@ -8,7 +8,7 @@ mod strokes;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context as _, Result, anyhow};
 use domains_char::{CharProcess, FEATURE_NAMES, NUM_FEATURES};
@@ -16,7 +16,6 @@ use ioc_core::{Example, InferenceEngine};
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
-use softstar::SoftStarParams;
 
 use self::data::{CharData, Item};
 use super::comparison::{
@@ -115,10 +114,6 @@ impl Plan {
         }
     }
 
-    fn cap(seconds: f64) -> Duration {
-        Duration::from_secs_f64(seconds)
-    }
-
     /// The learner's settings for all three methods.
     fn train_plan(&self) -> TrainPlan {
         TrainPlan {
@@ -152,15 +147,7 @@ fn softstar(
     cap: f64,
     expected_features: bool,
 ) -> Result<softstar::SoftStar> {
-    SoftStarParams {
-        max_pops,
-        expected_features,
-        time_limit: Some(Plan::cap(cap)),
-        dive_steps: DIVE_STEPS,
-        ..SoftStarParams::new(eps)
-    }
-    .validate()
-    .map_err(|e| anyhow!("SoftStar parameters: {e}"))
+    comparison::softstar_engine(eps, DIVE_STEPS, max_pops, cap, expected_features)
 }
 
 /// What the learned weights say, computed from them (thesis: start top-left, edge draws
@@ -413,14 +400,13 @@ impl Experiment for Char {
 
         let [hvi_run, amax_run] = comparison::train_baselines(
             ctx,
-            baseline_cap,
-            SEED,
+            (&hvi, &amax),
             &train,
             &test,
             &eval,
             &train_plan,
             &ckpt,
-        )?;
+        );
         let trained = [soft, hvi_run, amax_run];
         let theta = trained[0].theta.clone();
         let after = comparison::after_training(

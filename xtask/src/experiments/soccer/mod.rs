@@ -9,7 +9,7 @@ mod pitch_svg;
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context as _, Result, anyhow};
 use domains_soccer::{ActionKind, NUM_FEATURES, PitchPoint, SoccerProcess, feature_name};
@@ -20,7 +20,6 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
-use softstar::SoftStarParams;
 
 use self::data::{Item, SoccerData};
 use super::comparison::{
@@ -123,15 +122,7 @@ fn softstar(
     cap: f64,
     expected_features: bool,
 ) -> Result<softstar::SoftStar> {
-    SoftStarParams {
-        max_pops,
-        expected_features,
-        time_limit: Some(Duration::from_secs_f64(cap)),
-        dive_steps: DIVE_STEPS,
-        ..SoftStarParams::new(EPSILON)
-    }
-    .validate()
-    .map_err(|e| anyhow!("SoftStar parameters: {e}"))
+    comparison::softstar_engine(EPSILON, DIVE_STEPS, max_pops, cap, expected_features)
 }
 
 /// `k` items in seeded random order (all when `k` is `None`).
@@ -370,16 +361,16 @@ impl Experiment for Soccer {
             "  baselines get {} per inference (SoftStar's mean in training)",
             fmt_seconds(baseline_cap)
         ));
+        let (hvi, amax) = comparison::baselines(baseline_cap, SEED)?;
         let [hvi_run, amax_run] = comparison::train_baselines(
             ctx,
-            baseline_cap,
-            SEED,
+            (&hvi, &amax),
             &train,
             &test,
             &eval,
             &train_plan,
             &ckpt,
-        )?;
+        );
         let trained = [soft, hvi_run, amax_run];
         let theta = trained[0].theta.clone();
         let after = comparison::after_training(
