@@ -129,8 +129,10 @@ pub fn inverse(z: f64) -> f64 {
 /// Angle between two vectors, `None` if either is (nearly) zero.
 #[inline]
 fn angle(ax: f64, ay: f64, bx: f64, by: f64) -> Option<f64> {
-    const EPS: f64 = 1e-9;
-    if ax.hypot(ay) < EPS || bx.hypot(by) < EPS {
+    // Squared norms against EPS^2: the same test as `hypot(..) < EPS` without two square
+    // roots (this runs for every cost with a turn term).
+    const EPS_SQ: f64 = 1e-18;
+    if ax * ax + ay * ay < EPS_SQ || bx * bx + by * by < EPS_SQ {
         return None;
     }
     Some((ax * by - ay * bx).abs().atan2(ax * bx + ay * by))

@@ -257,12 +257,30 @@ impl Table {
         cell: Cell,
         a: u32,
     ) -> f64 {
+        let turn = if (a as usize) < self.actions {
+            features::turn(q, o, shared.points[a as usize])
+        } else {
+            None
+        };
+        self.cost_with_turn(shared, cell, a, turn)
+    }
+
+    /// [`Self::cost`] given the turn angle of the move (`None`: no turn term), for callers
+    /// that have it tabulated.
+    #[inline]
+    pub(crate) fn cost_with_turn(
+        &self,
+        shared: &Shared,
+        cell: Cell,
+        a: u32,
+        turn: Option<f64>,
+    ) -> f64 {
         let a = a as usize;
         let base = self.base[usize::from(cell) * (self.actions + 1) + a.min(self.actions)];
         if a >= self.actions {
             return base;
         }
-        match features::turn(q, o, shared.points[a]) {
+        match turn {
             Some(t) => {
                 let (alpha, beta) = self.turn[shared.grid.kind(a as ActionId).index()];
                 base + alpha * t + beta * features::inverse(t)

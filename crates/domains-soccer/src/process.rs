@@ -91,8 +91,25 @@ pub(crate) struct Shared {
     pub(crate) points: Vec<PitchPoint>,
     /// Ball cell after each token.
     pub(crate) cells: Vec<Cell>,
+    /// The geometric features of each shot from each cell (`cells * shot targets` rows,
+    /// cell-major), turn terms left at zero: they need the previous move. Lets the completions
+    /// (ending at once), evaluated for every unexpanded state of a feature pass, skip most of
+    /// the geometry.
+    pub(crate) shot_geometry: Vec<[f64; features::GEOMETRIC]>,
+    /// The turn angle of each shot after each move between cell centres (`NaN`: no turn,
+    /// the move had no length), indexed `(from * cells + to) * shot targets + k`; empty on
+    /// grids where it would exceed [`SHOT_TURN_TABLE_MAX`] entries. The upper bound and the
+    /// completions need five of these per discovered state, and `atan2` dominated them.
+    pub(crate) shot_turns: Vec<f64>,
     pub(crate) cache: Cache,
 }
+
+/// Shot targets whose completion costs are kept on the stack (the thesis's grid has 5);
+/// grids with more take the direct path.
+const FAST_SHOTS: usize = 15;
+
+/// Largest shot-turn table built (8 M entries, 64 MB; the thesis's grid needs 0.64 M).
+const SHOT_TURN_TABLE_MAX: usize = 1 << 23;
 
 /// The ball-handler process of one possession (its start cell) on a shared pitch model. Cheap
 /// to clone: the tables are shared.
@@ -119,10 +136,36 @@ impl SoccerProcess {
             points.push(grid.centre(c));
             cells.push(c);
         }
+        let first_shot = 4 * grid.num_cells();
+        let mut shot_geometry = Vec::with_capacity(grid.num_cells() * grid.shot_targets());
+        for c in 0..grid.num_cells() {
+            let o = grid.centre(c as Cell);
+            for k in 0..grid.shot_targets() {
+                let d = grid.point((first_shot + k) as ActionId);
+                shot_geometry.push(features::geometric(None, o, d));
+            }
+        }
+        let (n, shots) = (grid.num_cells(), grid.shot_targets());
+        let mut shot_turns = Vec::new();
+        if n * n * shots <= SHOT_TURN_TABLE_MAX {
+            shot_turns.reserve(n * n * shots);
+            for from in 0..n {
+                let q = grid.centre(from as Cell);
+                for to in 0..n {
+                    let o = grid.centre(to as Cell);
+                    for k in 0..shots {
+                        let d = grid.point((first_shot + k) as ActionId);
+                        shot_turns.push(features::turn(Some(q), o, d).unwrap_or(f64::NAN));
+                    }
+                }
+            }
+        }
         let shared = Arc::new(Shared {
             grid,
             points,
             cells,
+            shot_geometry,
+            shot_turns,
             cache: Cache::default(),
         });
         Self {
@@ -265,6 +308,62 @@ impl SoccerProcess {
 
     /// The cost of `a` in `s` from the per-`theta` table (see [`crate::heuristic::Table`]);
     /// computed directly if `theta` has the wrong length or is not finite.
+    /// The turn angle of the `k`-th shot from `s` (see [`Shared::shot_turns`]).
+    #[inline]
+    fn shot_turn(&self, s: SoccerState, k: usize) -> Option<f64> {
+        let sh = &self.shared;
+        let prev = s.prev()?;
+        let cur = usize::from(sh.cells[usize::from(s.cur)]);
+        if sh.shot_turns.is_empty() {
+            let (q, o) = self.positions(s);
+            let first = 4 * sh.grid.num_cells();
+            return features::turn(q, o, sh.points[first + k]);
+        }
+        let from = usize::from(sh.cells[usize::from(prev)]);
+        let t = sh.shot_turns[(from * sh.grid.num_cells() + cur) * sh.grid.shot_targets() + k];
+        (!t.is_nan()).then_some(t)
+    }
+
+    /// `(cost of ending, cost of each shot)` from `s` under the per-`theta` table, into
+    /// `costs` (`1 + shot targets` long); `None` if the table rejects `theta`.
+    fn completion_costs(&self, s: SoccerState, theta: &[f64], costs: &mut [f64]) -> Option<()> {
+        let sh = &self.shared;
+        let cell = sh.cells[usize::from(s.cur)];
+        let first = 4 * sh.grid.num_cells();
+        sh.cache.with(self, theta, |t| {
+            costs[0] = t.cost_with_turn(sh, cell, self.end_action(), None);
+            for (k, c) in costs[1..].iter_mut().enumerate() {
+                *c = t.cost_with_turn(sh, cell, (first + k) as CoreAction, self.shot_turn(s, k));
+            }
+        })
+    }
+
+    /// The transitions straight into the goal: the end action, then the five shots.
+    fn completion_actions(&self) -> impl Iterator<Item = CoreAction> + use<> {
+        let grid = &self.shared.grid;
+        std::iter::once(self.end_action())
+            .chain((4 * grid.num_cells()..grid.num_actions()).map(|a| a as CoreAction))
+    }
+
+    /// [`CostToGoBound::completion_features`] from the features themselves (two passes over
+    /// the completions): the reference the tabulated fast path is tested against, and its
+    /// fallback for weights the table rejects or grids with many shot targets.
+    fn completion_features_direct(&self, s: SoccerState, theta: &[f64], out: &mut [f64]) {
+        let mut mass = ioc_core::numerics::LogSumExp::new();
+        for a in self.completion_actions() {
+            mass.add(-self.tabulated_cost(s, a, theta));
+        }
+        let total = -mass.value();
+        let mut f = [0.0; NUM_FEATURES];
+        for a in self.completion_actions() {
+            let p = (total - self.tabulated_cost(s, a, theta)).exp();
+            self.features(&s, a, &mut f);
+            for (o, v) in out.iter_mut().zip(&f) {
+                *o += p * v;
+            }
+        }
+    }
+
     fn tabulated_cost(&self, s: SoccerState, a: CoreAction, theta: &[f64]) -> f64 {
         let direct = || {
             let mut f = [0.0; NUM_FEATURES];
@@ -364,19 +463,71 @@ impl CostToGoBound for SoccerProcess {
         if s.is_goal() {
             return 0.0;
         }
-        let grid = &self.shared.grid;
-        let (q, o) = self.positions(*s);
-        let cell = self.shared.cells[usize::from(s.cur)];
-        // One table lookup for the six costs (this runs once per discovered state).
-        let up = self.shared.cache.with(self, theta, |t| {
-            let mut mass = ioc_core::numerics::LogSumExp::new();
-            mass.add(-t.cost(&self.shared, q, o, cell, self.end_action()));
-            for a in 4 * grid.num_cells()..grid.num_actions() {
-                mass.add(-t.cost(&self.shared, q, o, cell, a as CoreAction));
+        let shots = self.shared.grid.shot_targets();
+        let mut mass = ioc_core::numerics::LogSumExp::new();
+        let mut costs = [0.0; FAST_SHOTS + 1];
+        if shots <= FAST_SHOTS {
+            // One table lookup for the costs (this runs once per discovered state).
+            if self
+                .completion_costs(*s, theta, &mut costs[..=shots])
+                .is_none()
+            {
+                return f64::INFINITY; // weights that are not 168 finite numbers: claim nothing
             }
-            -mass.value()
-        });
-        // Weights that are not 168 finite numbers: `+inf` claims nothing.
-        up.filter(|u| !u.is_nan()).unwrap_or(f64::INFINITY)
+            for c in &costs[..=shots] {
+                mass.add(-c);
+            }
+        } else {
+            self.completion_actions()
+                .for_each(|a| mass.add(-self.tabulated_cost(*s, a, theta)));
+        }
+        let up = -mass.value();
+        if up.is_nan() { f64::INFINITY } else { up }
+    }
+
+    /// The upper bound is exactly the weight of the transitions into the goal.
+    const COMPLETIONS: bool = true;
+
+    /// The features of ending at once (end, or one of the shots), each weighted by its
+    /// share `e^{-cost}` of them: what SoftStar's feature pass adds for an unexpanded state.
+    /// O(shot targets): costs from the per-`theta` table, shot geometry from a per-cell table,
+    /// one turn angle per shot.
+    fn completion_features(&self, s: &SoccerState, theta: &[f64], out: &mut [f64]) {
+        if s.is_goal() {
+            return;
+        }
+        let sh = &self.shared;
+        let shots = sh.grid.shot_targets();
+        let cell = sh.cells[usize::from(s.cur)];
+        let mut costs = [0.0; FAST_SHOTS + 1];
+        if shots > FAST_SHOTS
+            || self
+                .completion_costs(*s, theta, &mut costs[..=shots])
+                .is_none()
+        {
+            self.completion_features_direct(*s, theta, out);
+            return;
+        }
+        let costs = &costs[..=shots];
+        let mut mass = ioc_core::numerics::LogSumExp::new();
+        for c in costs {
+            mass.add(-c);
+        }
+        let total = -mass.value();
+        out[features::END] += (total - costs[0]).exp();
+        for k in 0..shots {
+            let p = (total - costs[k + 1]).exp();
+            let mut g = sh.shot_geometry[usize::from(cell) * shots + k];
+            if let Some(t) = self.shot_turn(*s, k) {
+                g[features::TURN] = t;
+                g[features::INV_TURN] = features::inverse(t);
+            }
+            for (j, &v) in g.iter().enumerate() {
+                if let Some(i) = features::index_in_group(ActionKind::Shot, j) {
+                    out[i] += p * v;
+                }
+                out[features::SHARED + j] += p * v;
+            }
+        }
     }
 }

@@ -114,6 +114,9 @@ fn heuristics_are_admissible_and_softstar_matches_exact() {
                     up >= truth - 1e-9,
                     "{cols}x{rows} scale {scale} {s:?}: upper bound {up} < h_soft {truth}"
                 );
+                if !p.is_goal(s) {
+                    assert_completions_end_at_once(&p, *s, &theta, up);
+                }
                 let h1 = thesis.cost_to_go_bound(s, &theta);
                 assert!(
                     h1 <= truth + 1e-9,
@@ -146,6 +149,12 @@ fn heuristics_are_admissible_and_softstar_matches_exact() {
                     (g - w).abs() <= 1e-6 * w.abs().max(1.0),
                     "feature {k}: {g} vs {w}"
                 );
+            }
+            // Cut short, the estimate (completions of unexpanded states included) stays below.
+            let mut short = SoftStarParams::new(1e-9);
+            short.max_pops = Some(3);
+            if let Ok(cut) = short.validate().unwrap().run(&p, &theta) {
+                assert!(cut.log_partition <= exact.log_partition + 1e-9);
             }
             cases += 1;
         }
@@ -212,4 +221,38 @@ fn possessions_are_valid_paths() {
         model.for_possession(&possession).is_err(),
         "empty possession"
     );
+}
+
+/// The completions behind the upper bound are the transitions of `s` straight into the goal:
+/// their total weight is `e^{-up}` and `completion_features` their weighted mean features.
+fn assert_completions_end_at_once(p: &SoccerProcess, s: SoccerState, theta: &[f64], up: f64) {
+    let mut succ = Vec::new();
+    p.successors(&s, &mut succ);
+    let into_goal: Vec<_> = succ.iter().filter(|t| p.is_goal(&t.next)).collect();
+    let weights: Vec<f64> = into_goal
+        .iter()
+        .map(|t| -p.cost(&s, t.action, theta))
+        .collect();
+    let total = ioc_core::numerics::log_sum_exp(&weights);
+    assert!(
+        (total + up).abs() <= 1e-9,
+        "{s:?}: -ln weight {} vs upper bound {up}",
+        -total
+    );
+    let n = p.num_features();
+    let (mut want, mut f) = (vec![0.0; n], vec![0.0; n]);
+    for (t, w) in into_goal.iter().zip(&weights) {
+        p.features(&s, t.action, &mut f);
+        for (a, v) in want.iter_mut().zip(&f) {
+            *a += (w - total).exp() * v;
+        }
+    }
+    let mut got = vec![0.0; n];
+    p.completion_features(&s, theta, &mut got);
+    for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert!(
+            (g - w).abs() <= 1e-12 * w.abs().max(1.0),
+            "{s:?} feature {k}: {g} vs {w}"
+        );
+    }
 }

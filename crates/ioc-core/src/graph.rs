@@ -108,6 +108,20 @@ pub trait CostToGoBound: StateSpace {
     fn cost_to_go_upper_bound(&self, _s: &Self::State, _theta: &[f64]) -> f64 {
         f64::INFINITY
     }
+
+    /// Whether [`cost_to_go_upper_bound`](Self::cost_to_go_upper_bound) is the exact total
+    /// weight of a set of paths from `s` to a goal (its *completions*, e.g. the transitions
+    /// that end at once) whose expected features
+    /// [`completion_features`](Self::completion_features) gives. Engines that need expected
+    /// features may then count the completions of unexpanded states as explored paths
+    /// (SoftStar does). Default `false`.
+    const COMPLETIONS: bool = false;
+
+    /// The expected feature counts of the completions of `s` under their own distribution
+    /// (each path's weight `e^{-cost}` divided by their total, `e^{-h_up(s)}`), *added* to
+    /// `out`. Called only when [`COMPLETIONS`](Self::COMPLETIONS) is `true` and `h_up(s)` is
+    /// finite. The default adds nothing.
+    fn completion_features(&self, _s: &Self::State, _theta: &[f64], _out: &mut [f64]) {}
 }
 
 /// A lower bound `d_hat(s) <= d_soft(s)` on the soft distance from the start, guiding the
@@ -213,6 +227,13 @@ impl<G: TransitionFeatures + ?Sized> TransitionFeatures for &G {
 impl<G: CostToGoBound + ?Sized> CostToGoBound for &G {
     fn cost_to_go_bound(&self, s: &Self::State, theta: &[f64]) -> f64 {
         (**self).cost_to_go_bound(s, theta)
+    }
+    fn cost_to_go_upper_bound(&self, s: &Self::State, theta: &[f64]) -> f64 {
+        (**self).cost_to_go_upper_bound(s, theta)
+    }
+    const COMPLETIONS: bool = G::COMPLETIONS;
+    fn completion_features(&self, s: &Self::State, theta: &[f64], out: &mut [f64]) {
+        (**self).completion_features(s, theta, out);
     }
 }
 impl<G: CostFromStartBound + ?Sized> CostFromStartBound for &G {

@@ -22,6 +22,13 @@ pub(crate) trait Direction: Sync {
     fn goal_mass_lower(&self, _s: &Self::State) -> f64 {
         f64::NEG_INFINITY
     }
+    /// Whether `goal_mass_lower` is the weight of known paths (completions) whose expected
+    /// features [`Self::completion_features`] adds: then it serves feature passes too.
+    fn has_completions(&self) -> bool {
+        false
+    }
+    /// Adds the completions' expected features of `s` to `out` (see `has_completions`).
+    fn completion_features(&self, _s: &Self::State, _out: &mut [f64]) {}
     /// Cost of the forward transition behind the edge `s -> tr.next` of this direction.
     fn cost(&self, s: &Self::State, tr: &Transition<Self::State>) -> f64;
     /// Features of the forward transition behind the edge `s -> tr.next`.
@@ -70,6 +77,12 @@ impl<G: Model> Direction for Forward<'_, G> {
         } else {
             f64::NEG_INFINITY
         }
+    }
+    fn has_completions(&self) -> bool {
+        self.guided && G::COMPLETIONS
+    }
+    fn completion_features(&self, s: &G::State, out: &mut [f64]) {
+        self.graph.completion_features(s, self.theta, out);
     }
     fn cost(&self, s: &G::State, tr: &Transition<G::State>) -> f64 {
         self.graph.cost(s, tr.action, self.theta)

@@ -289,11 +289,12 @@ impl<'d, D: Direction> Search<'d, D> {
         let target = self.dir.is_target(&s);
         self.target.push(target);
         // A target's empty path; elsewhere what the domain guarantees (`-inf` by default),
-        // but only when no expected features are asked for: those come from explored paths,
-        // so the estimate they are normalised against must be too.
+        // but with expected features asked for only if the domain knows the features of the
+        // paths behind it (its completions): features come from explored paths, completions
+        // included, so the estimate they are normalised against must too.
         let low = if target && self.dir.target_is_terminal() {
             0.0
-        } else if target || self.cfg.expected_features {
+        } else if target || (self.cfg.expected_features && !self.dir.has_completions()) {
             f64::NEG_INFINITY
         } else {
             self.dir.goal_mass_lower(&s)
@@ -849,7 +850,8 @@ impl<'d, D: Direction> Search<'d, D> {
                 }
             })
             .collect();
-        let mut y = base.clone();
+        // Unexpanded states keep their completions' mass (`-inf` without completions).
+        let mut y = self.frontier_values();
         let mut terms: Vec<f64> = Vec::new();
         for sweep in 0..max_sweeps {
             let mut change: f64 = 0.0;
@@ -940,6 +942,23 @@ impl<'d, D: Direction> Search<'d, D> {
         Ok(false)
     }
 
+    /// Backward values before any sweep: `0` at targets, the completions' mass `h_low` at
+    /// unexpanded states (set when they were discovered: `-inf` unless the domain's
+    /// completions serve feature passes), `-inf` elsewhere.
+    pub(crate) fn frontier_values(&self) -> Vec<f64> {
+        (0..self.states.len())
+            .map(|i| {
+                if self.target[i] {
+                    0.0
+                } else if self.edge_start[i] == UNEXPANDED {
+                    self.h_low[i]
+                } else {
+                    f64::NEG_INFINITY
+                }
+            })
+            .collect()
+    }
+
     /// `ln` of the mass that reached each state (settled plus pending residual).
     pub fn reached(&self) -> Vec<f64> {
         self.settled
@@ -977,6 +996,24 @@ impl<'d, D: Direction> Search<'d, D> {
                 };
                 f.fill(0.0);
                 self.dir.features(&s, &tr, &mut f);
+                for (acc, v) in total.iter_mut().zip(&f) {
+                    *acc += p * v;
+                }
+            }
+        }
+        if self.dir.has_completions() {
+            // Paths that leave the explored subgraph at an unexpanded state and finish by one
+            // of its completions: marginal `x(s) e^{-h_up(s)} / Z` each.
+            for i in 0..self.states.len() {
+                if self.edge_start[i] != UNEXPANDED || self.target[i] {
+                    continue;
+                }
+                let p = (x[i] + y[i] - log_z).exp();
+                if p < NEGLIGIBLE_MARGINAL || !p.is_finite() {
+                    continue;
+                }
+                f.fill(0.0);
+                self.dir.completion_features(&self.states[i], &mut f);
                 for (acc, v) in total.iter_mut().zip(&f) {
                     *acc += p * v;
                 }

@@ -11,15 +11,17 @@ use proptest::prelude::*;
 use softstar::{Error, SoftStarParams};
 
 /// An explicit graph guided by `alpha` times the exact soft values in both directions, with
-/// the upper bound `h_soft + slack` on the cost-to-go (`slack = inf`: none).
-struct Scaled<'a> {
+/// the upper bound `h_soft + slack` on the cost-to-go (`slack = inf`: none); or, with
+/// `COMPLETE`, the weight of the transitions straight into the goal as the upper bound, with
+/// their features (the domain completions of `CostToGoBound::COMPLETIONS`).
+struct Scaled<'a, const COMPLETE: bool = false> {
     graph: &'a ExplicitGraph,
     h: Vec<f64>,
     d: Vec<f64>,
     up: Vec<f64>,
 }
 
-impl<'a> Scaled<'a> {
+impl<'a, const COMPLETE: bool> Scaled<'a, COMPLETE> {
     fn with_upper(
         graph: &'a ExplicitGraph,
         exact: &ExactSolution<u32>,
@@ -41,7 +43,24 @@ impl<'a> Scaled<'a> {
     }
 }
 
-impl StateSpace for Scaled<'_> {
+impl<const C: bool> Scaled<'_, C> {
+    /// The transitions of `s` straight into the goal: `(ln weight, action)` each.
+    fn completions(&self, s: u32, theta: &[f64]) -> Vec<(f64, u32)> {
+        let mut out = Vec::new();
+        self.graph.successors(&s, &mut out);
+        let mut f = vec![0.0; self.graph.num_features()];
+        out.iter()
+            .filter(|tr| self.graph.is_goal(&tr.next))
+            .map(|tr| {
+                self.graph.features(&s, tr.action, &mut f);
+                let cost: f64 = f.iter().zip(theta).map(|(a, b)| a * b).sum();
+                (tr.log_prob - cost, tr.action)
+            })
+            .collect()
+    }
+}
+
+impl<const C: bool> StateSpace for Scaled<'_, C> {
     type State = u32;
     fn start(&self) -> u32 {
         self.graph.start()
@@ -50,12 +69,12 @@ impl StateSpace for Scaled<'_> {
         self.graph.is_goal(s)
     }
 }
-impl Successors for Scaled<'_> {
+impl<const C: bool> Successors for Scaled<'_, C> {
     fn successors(&self, s: &u32, out: &mut Vec<Transition<u32>>) {
         self.graph.successors(s, out);
     }
 }
-impl Predecessors for Scaled<'_> {
+impl<const C: bool> Predecessors for Scaled<'_, C> {
     fn goal(&self) -> u32 {
         self.graph.goal()
     }
@@ -63,7 +82,7 @@ impl Predecessors for Scaled<'_> {
         self.graph.predecessors(s, out);
     }
 }
-impl TransitionFeatures for Scaled<'_> {
+impl<const C: bool> TransitionFeatures for Scaled<'_, C> {
     fn num_features(&self) -> usize {
         self.graph.num_features()
     }
@@ -71,15 +90,33 @@ impl TransitionFeatures for Scaled<'_> {
         self.graph.features(s, a, out);
     }
 }
-impl CostToGoBound for Scaled<'_> {
+impl<const C: bool> CostToGoBound for Scaled<'_, C> {
     fn cost_to_go_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
         self.h[*s as usize]
     }
-    fn cost_to_go_upper_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
-        self.up[*s as usize]
+    fn cost_to_go_upper_bound(&self, s: &u32, theta: &[f64]) -> f64 {
+        if C {
+            let weights: Vec<f64> = self.completions(*s, theta).iter().map(|c| c.0).collect();
+            -ioc_core::numerics::log_sum_exp(&weights)
+        } else {
+            self.up[*s as usize]
+        }
+    }
+    const COMPLETIONS: bool = C;
+    fn completion_features(&self, s: &u32, theta: &[f64], out: &mut [f64]) {
+        let completions = self.completions(*s, theta);
+        let weights: Vec<f64> = completions.iter().map(|c| c.0).collect();
+        let total = ioc_core::numerics::log_sum_exp(&weights);
+        let mut f = vec![0.0; out.len()];
+        for (w, a) in completions {
+            self.graph.features(s, a, &mut f);
+            for (o, v) in out.iter_mut().zip(&f) {
+                *o += (w - total).exp() * v;
+            }
+        }
     }
 }
-impl CostFromStartBound for Scaled<'_> {
+impl<const C: bool> CostFromStartBound for Scaled<'_, C> {
     fn cost_from_start_bound(&self, s: &u32, _theta: &[f64]) -> f64 {
         self.d[*s as usize]
     }
@@ -158,7 +195,7 @@ proptest! {
         let graph = random_graph(seed, p);
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
-        let guided = Scaled::with_upper(&graph, &exact, alpha, slack);
+        let guided = Scaled::<false>::with_upper(&graph, &exact, alpha, slack);
         let mut sweeping = SoftStarParams::new(1e-9);
         sweeping.batch_width = width;
         sweeping.dive_steps = dive;
@@ -176,6 +213,41 @@ proptest! {
         }
     }
 
+    /// With the domain's completions (here: the transitions straight into the goal) serving
+    /// the feature pass, converged runs still match exact `ln Z` and expected features, and
+    /// runs cut short by a tiny budget report a lower bound with finite features.
+    #[test]
+    fn completions_match_exact((seed, p, alpha) in params(), width in batch_width(), dive in dive(), pops in 1u64..30) {
+        let graph = random_graph(seed, p);
+        let theta = p.convergent_theta();
+        let exact = exact_of(&graph, &theta);
+        let guided = Scaled::<true>::with_upper(&graph, &exact, alpha, f64::INFINITY);
+        let mut sweeping = SoftStarParams::new(1e-9);
+        sweeping.batch_width = width;
+        sweeping.dive_steps = dive;
+        let mut fixed = sweeping.clone();
+        fixed.refine_heuristic = false;
+        for (mode, settings) in [("explore-and-sweep", sweeping), ("fixed heuristic", fixed)] {
+            let engine = settings.clone().validate().unwrap();
+            for (name, out) in [("forward", engine.run(&guided, &theta)), ("bidirectional", engine.run_bidirectional(&guided, &theta))] {
+                let out = out.unwrap();
+                prop_assert!(out.converged, "{mode} {name} did not converge");
+                prop_assert!((out.log_partition - exact.log_partition).abs() <= 1e-6,
+                    "{mode} {name}: ln Z {} vs exact {}", out.log_partition, exact.log_partition);
+                assert_features_close(out.expected_features.as_ref().unwrap(), exact.expected_features.as_ref().unwrap())?;
+            }
+            let mut short = settings;
+            short.max_pops = Some(pops);
+            short.dive_steps = 0;
+            if let Ok(out) = short.validate().unwrap().run(&guided, &theta) {
+                prop_assert!(out.log_partition <= exact.log_partition + 1e-9);
+                if out.log_partition.is_finite() {
+                    prop_assert!(out.expected_features.unwrap().iter().all(|v| v.is_finite()));
+                }
+            }
+        }
+    }
+
     /// At any tolerance the reported bound covers the true error, the estimate is a lower
     /// bound, and a converged run is within eps; beam search never claims a bound it lacks.
     #[test]
@@ -183,7 +255,7 @@ proptest! {
         let graph = random_graph(seed, p);
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
-        let guided = Scaled::with_upper(&graph, &exact, alpha, slack);
+        let guided = Scaled::<false>::with_upper(&graph, &exact, alpha, slack);
         let mut settings = SoftStarParams::new(eps);
         settings.expected_features = false;
         settings.batch_width = width;
@@ -379,4 +451,55 @@ fn dense_graph_parallel_paths_match_exact() {
             assert!((got - want).abs() <= 1e-6 * want.abs(), "{got} vs {want}");
         }
     }
+}
+
+/// One pop from the start of a star: the explored paths are the start's own edge into the goal
+/// and, through each unexpanded leaf, that leaf's completion (its edge into the goal). `ln Z`
+/// and the expected features must be those of exactly these paths, computed by hand.
+#[test]
+fn completions_of_unexpanded_states_count_as_paths() {
+    // 0 -> goal (cost 3); 0 -> leaf k (cost k, feature 0); leaf k -> goal (feature 1, cost 1);
+    // leaf k -> 0 (cost 1, feature 0): a cycle the completion does not take.
+    let (leaves, goal) = (3u32, 4u32);
+    let mut b = ExplicitGraph::builder(5, 2).edge(0, goal, &[3.0, 0.0]);
+    for k in 1..=leaves {
+        b = b
+            .edge(0, k, &[f64::from(k), 0.0])
+            .edge(k, goal, &[0.0, 1.0])
+            .edge(k, 0, &[1.0, 0.0]);
+    }
+    let graph = b.build(0, &[goal]).unwrap();
+    let theta = [1.0, 1.0];
+    let exact = exact_of(&graph, &theta);
+    let guided = Scaled::<true>::with_upper(&graph, &exact, 0.0, f64::INFINITY);
+    // alpha = 0: h_hat = 0 (admissible: every state's paths weigh less than 1).
+    let mut settings = SoftStarParams::new(1e-12);
+    settings.max_pops = Some(1);
+    settings.refine_heuristic = false;
+    let out = settings.validate().unwrap().run(&guided, &theta).unwrap();
+    // Paths: 0 -> goal (weight e^-3, features [3, 0]); 0 -> k -> goal (e^{-k-1}, [k, 1]).
+    let mut z = (-3.0f64).exp();
+    let mut f = [3.0 * (-3.0f64).exp(), 0.0];
+    for k in 1..=leaves {
+        let w = (-f64::from(k) - 1.0).exp();
+        z += w;
+        f[0] += f64::from(k) * w;
+        f[1] += w;
+    }
+    assert!(
+        (out.log_partition - z.ln()).abs() < 1e-12,
+        "{} vs {}",
+        out.log_partition,
+        z.ln()
+    );
+    let got = out.expected_features.unwrap();
+    for k in 0..2 {
+        assert!(
+            (got[k] - f[k] / z).abs() < 1e-12,
+            "feature {k}: {} vs {}",
+            got[k],
+            f[k] / z
+        );
+    }
+    assert!(out.log_partition < exact.log_partition);
 }

@@ -313,11 +313,7 @@ impl<D: Direction> Search<'_, D> {
         let outcome = self.finish_sweeps(&mut sc, tol, max_sweeps, deadline);
         self.write_back(&sc);
         let y = outcome.map(|cut| {
-            let mut y: Vec<f64> = self
-                .target
-                .iter()
-                .map(|&t| if t { 0.0 } else { f64::NEG_INFINITY })
-                .collect();
+            let mut y = self.frontier_values();
             for (q, &id) in sc.pos_id.iter().enumerate().take(sc.rows.len()) {
                 y[id as usize] = sc.low[q];
             }
@@ -360,12 +356,19 @@ impl<D: Direction> Search<'_, D> {
             }
         }
         // Columns: targets 1 (reverse searches' targets are not terminal, so `h_low` may not
-        // say so), unexpanded states 0, as in `backward_values` (a domain's lower bound on
-        // their goal mass is left out: these are the values of explored paths, whose features
-        // are known). Rows started from bounds that counted it converge down to the same fixed
-        // point.
+        // say so), unexpanded states their completions' mass, as in `backward_values` (`0`
+        // unless the domain's completions serve feature passes: these are the values of
+        // paths whose features are known). Rows started from bounds that counted more
+        // converge down to the same fixed point.
         for q in sc.rows.len()..sc.pos_id.len() {
-            sc.low[q] = if sc.target[q] { 0.0 } else { f64::NEG_INFINITY };
+            let id = sc.pos_id[q] as usize;
+            sc.low[q] = if sc.target[q] {
+                0.0
+            } else if self.edge_start[id] == UNEXPANDED {
+                self.h_low[id]
+            } else {
+                f64::NEG_INFINITY
+            };
         }
         for sweep in 0.. {
             let mut change: f64 = 0.0;
