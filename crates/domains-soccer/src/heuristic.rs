@@ -62,6 +62,11 @@ pub enum HeuristicKind {
 const MAX_SWEEPS: usize = 100_000;
 /// Relative slack (rounding of the sums) a certified super-solution must have in every cell.
 const MARGIN: f64 = 1e-11;
+/// Sweeps between extrapolated candidates for the certificate (and divergence checks).
+const CHECK_EVERY: usize = 50;
+/// Sweeps after which increments that do not shrink are taken as divergence (before, a
+/// non-normal chain's increments may still grow for a while).
+const DIVERGENCE_SWEEPS: usize = 500;
 /// Relative change at which the chain's value iteration stops.
 const SWEEP_TOLERANCE: f64 = 1e-13;
 
@@ -211,14 +216,26 @@ impl Table {
                 *slot = b[o] + row.iter().zip(x).map(|(wi, xi)| wi * xi).sum::<f64>();
             }
         };
+        // Value iteration from 0 increases monotonically to the least fixed point, its
+        // increments shrinking by the chain's spectral radius `rho` per sweep. Near `rho = 1`
+        // that takes many sweeps, so every `CHECK_EVERY` sweeps the limit is extrapolated
+        // (`x + d rho / (1 - rho)`) and offered to the certificate, which is exact whatever
+        // the candidate; increments that stop shrinking mean no finite fixed point is near.
         let mut x = vec![0.0; n];
         let mut next = vec![0.0; n];
-        for _ in 0..MAX_SWEEPS {
+        let mut candidate = vec![0.0; n];
+        let mut last_step = f64::INFINITY;
+        for sweep in 1..=MAX_SWEEPS {
             apply(&x, &mut next);
             let change = x
                 .iter()
                 .zip(&next)
                 .map(|(a, b)| (b - a).abs() / b.abs().max(f64::MIN_POSITIVE))
+                .fold(0.0, f64::max);
+            let step = x
+                .iter()
+                .zip(&next)
+                .map(|(a, b)| (b - a).abs())
                 .fold(0.0, f64::max);
             std::mem::swap(&mut x, &mut next);
             if !x.iter().all(|v| v.is_finite() && *v < 1e300) {
@@ -227,23 +244,52 @@ impl Table {
             if change <= SWEEP_TOLERANCE {
                 break;
             }
+            let rho = step / last_step;
+            last_step = step;
+            if sweep % CHECK_EVERY == 0 {
+                if rho >= 1.0 && sweep >= DIVERGENCE_SWEEPS {
+                    return; // increments no longer shrink: divergent, or too close to tell
+                }
+                let gain = if rho < 1.0 { rho / (1.0 - rho) } else { 0.0 };
+                for ((c, xi), prev) in candidate.iter_mut().zip(&x).zip(&next) {
+                    *c = xi + (xi - prev) * gain;
+                }
+                if self.certify(&candidate, &apply, &mut next) {
+                    return;
+                }
+            }
         }
-        // Certify: y = x (1 + eta) must satisfy b + W y <= y (1 - margin) in every cell.
+        self.certify(&x, &apply, &mut next);
+    }
+
+    /// Certifies `y = x (1 + eta)` for the smallest `eta` in `1e-10, 1e-9, ..., 1e-3` with
+    /// `b + W y <= y (1 - margin)` in every cell: then the chain's values are at most `y`, and
+    /// `-ln y` is an admissible heuristic. Returns whether one was found (and stores it).
+    fn certify(
+        &mut self,
+        x: &[f64],
+        apply: &impl Fn(&[f64], &mut [f64]),
+        scratch: &mut [f64],
+    ) -> bool {
+        if !x.iter().all(|v| v.is_finite() && *v > 0.0) {
+            return false;
+        }
         let mut eta = 1e-10;
         while eta <= 1e-3 {
             let y: Vec<f64> = x.iter().map(|v| v * (1.0 + eta)).collect();
-            apply(&y, &mut next);
-            if next
+            apply(&y, scratch);
+            if scratch
                 .iter()
                 .zip(&y)
                 .all(|(by, yi)| *by <= yi * (1.0 - MARGIN))
             {
                 self.h_abstraction = y.iter().map(|v| -v.ln()).collect();
                 self.certified = true;
-                return;
+                return true;
             }
             eta *= 10.0;
         }
+        false
     }
 
     /// The cost of action `a` (or the end transition, `a = actions`) from ball position `o` in

@@ -201,6 +201,65 @@ pub fn evaluate<I: TestCase>(
     Evaluation::of(&terms)
 }
 
+/// An engine that refuses weights outside a domain's certified region (where `Z(theta)` is
+/// not known to be finite), so that the learner treats a step there as divergent: it steps
+/// back and shrinks its step (see `ioc_core::learner`, "Divergent steps"). Truncated
+/// inference cannot see divergence itself — its lower bound on `Z` stays finite however far
+/// the weights go past the boundary — so without the guard training walks out of the region
+/// where any test log-loss can be certified.
+pub struct Guarded<'a, E> {
+    pub engine: &'a E,
+    /// Whether `theta` is inside the certified region.
+    pub certified: &'a (dyn Fn(&[f64]) -> bool + Sync),
+}
+
+impl<'a, E> Guarded<'a, E> {
+    pub fn new(engine: &'a E, certified: &'a (dyn Fn(&[f64]) -> bool + Sync)) -> Self {
+        Self { engine, certified }
+    }
+}
+
+/// A guarded engine's error: the weights were refused, or the engine failed.
+#[derive(Debug)]
+pub enum GuardedError<E> {
+    Uncertified,
+    Engine(E),
+}
+
+impl<E: std::error::Error> Display for GuardedError<E> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Uncertified => write!(f, "weights outside the certified region (Z may diverge)"),
+            Self::Engine(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl<E: std::error::Error + 'static> std::error::Error for GuardedError<E> {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Uncertified => None,
+            Self::Engine(e) => Some(e),
+        }
+    }
+}
+
+impl<E: InferenceEngine> InferenceEngine for Guarded<'_, E> {
+    type Error = GuardedError<E::Error>;
+    fn infer<G: Model>(
+        &self,
+        graph: &G,
+        theta: &[f64],
+    ) -> std::result::Result<Inference<G::State>, Self::Error> {
+        if !(self.certified)(theta) {
+            return Err(GuardedError::Uncertified);
+        }
+        self.engine
+            .infer(graph, theta)
+            .map_err(GuardedError::Engine)
+    }
+}
+
 /// A progress bar over the mini-batches of one method's training.
 struct Bar<'a>(&'a ProgressBar);
 
@@ -298,7 +357,7 @@ where
             .push(last.map_or(f64::NAN, |h| h.mean_train_log_loss));
         out.skipped.push(last.map_or(0, |h| h.skipped));
         out.retries.push(last.map_or(0, |h| h.retries));
-        out.theta = fitted.theta;
+        out.theta = reported_weights(engine, train, fitted.theta, checkpoint);
         let ev = evaluate(test, eval, &out.theta);
         ctx.log(format!(
             "  {} epoch {epoch}: train {:.3}, test {:.3} nats ({} skipped in training; test: {} failed, {} unconverged, mean bound {:.3})",
@@ -314,6 +373,28 @@ where
     }
     bar.finish_and_clear();
     out
+}
+
+/// The weights an epoch reports: its last iterate, unless the engine refuses it (a guarded
+/// engine outside its certified region, see [`Guarded`]: the learner only finds out at its
+/// next evaluation, in the next epoch) — then the learner's last successfully evaluated
+/// point, where that next step restarts from.
+fn reported_weights<E: InferenceEngine, G: Model>(
+    engine: &E,
+    train: &[Example<G>],
+    theta: Vec<f64>,
+    checkpoint: &Path,
+) -> Vec<f64> {
+    let Some(first) = train.first() else {
+        return theta;
+    };
+    if engine.infer(first.graph(), &theta).is_ok() {
+        return theta;
+    }
+    ioc_core::Checkpoint::load(checkpoint)
+        .ok()
+        .and_then(|c| c.last_good)
+        .map_or(theta, |good| good.point)
 }
 
 /// One method's anytime estimate of `d_soft(goal)` on the trace drawing.
@@ -569,9 +650,9 @@ pub fn softstar_engine(
     clippy::too_many_arguments,
     reason = "the shared inputs of both experiments' training runs"
 )]
-pub fn train_baselines<I: TestCase>(
+pub fn train_baselines<I: TestCase, H: InferenceEngine, A: InferenceEngine>(
     ctx: &Context,
-    (hvi, amax): (&softvi::HeuristicVi, &softvi::ApproxMaxEnt),
+    (hvi, amax): (&H, &A),
     train: &[Example<I::Graph>],
     test: &[&I],
     eval: &softstar::SoftStar,

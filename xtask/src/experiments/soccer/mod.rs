@@ -23,7 +23,7 @@ use serde_json::json;
 
 use self::data::{Item, SoccerData};
 use super::comparison::{
-    self, Convergence, Evaluation, Method, TestCase, Trace, TracePlan, TrainPlan, Trained,
+    self, Convergence, Evaluation, Guarded, Method, TestCase, Trace, TracePlan, TrainPlan, Trained,
     evaluate, train_method,
 };
 use super::{Context, Experiment, ExperimentReport};
@@ -78,7 +78,7 @@ impl Plan {
                 test: Some(12),
                 epochs: 2,
                 batch_size: 12,
-                step_size: 0.005,
+                step_size: 0.05,
                 softstar_max_pops: 200,
                 eval_max_pops: 400,
                 train_cap_seconds: 0.1,
@@ -90,14 +90,14 @@ impl Plan {
             Self {
                 train: None,
                 test: None,
-                epochs: 10,
+                epochs: 4,
                 batch_size: 32,
-                step_size: 0.005,
-                softstar_max_pops: 1_000,
-                eval_max_pops: 3_000,
+                step_size: 0.02,
+                softstar_max_pops: 150,
+                eval_max_pops: 200,
                 train_cap_seconds: 1.0,
-                trace_cap_seconds: 20.0,
-                convergence_cap_seconds: 30.0,
+                trace_cap_seconds: 10.0,
+                convergence_cap_seconds: 2.0,
                 figure_possessions: 4,
             }
         }
@@ -346,10 +346,17 @@ impl Experiment for Soccer {
             10.0 * plan.train_cap_seconds,
             true,
         )?;
+        // Every method trains inside the region where the heuristic certifies `Z` finite
+        // (see `comparison::Guarded`); the test log-loss can be certified only there.
+        let certified = |theta: &[f64]| {
+            model
+                .heuristic_status(theta)
+                .is_some_and(|s| s.abstraction_certified)
+        };
         let soft = train_method(
             ctx,
             Method::SoftStar,
-            &ss,
+            &Guarded::new(&ss, &certified),
             &train,
             &test,
             &eval,
@@ -364,7 +371,10 @@ impl Experiment for Soccer {
         let (hvi, amax) = comparison::baselines(baseline_cap, SEED)?;
         let [hvi_run, amax_run] = comparison::train_baselines(
             ctx,
-            (&hvi, &amax),
+            (
+                &Guarded::new(&hvi, &certified),
+                &Guarded::new(&amax, &certified),
+            ),
             &train,
             &test,
             &eval,
