@@ -90,14 +90,14 @@ impl Plan {
             Self {
                 train: None,
                 test: None,
-                epochs: 4,
+                epochs: 6,
                 batch_size: 32,
                 step_size: 0.02,
                 softstar_max_pops: 150,
-                eval_max_pops: 200,
+                eval_max_pops: 300,
                 train_cap_seconds: 1.0,
-                trace_cap_seconds: 10.0,
-                convergence_cap_seconds: 2.0,
+                trace_cap_seconds: 20.0,
+                convergence_cap_seconds: 5.0,
                 figure_possessions: 4,
             }
         }
