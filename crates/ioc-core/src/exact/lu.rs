@@ -25,6 +25,10 @@ use crate::numerics::log_add_exp;
 const DENSE_POWER_ITERATIONS: usize = 100;
 const DENSE_SPECTRAL_TOLERANCE: f64 = 1e-6;
 
+/// Scaled masses `x~` below this have underflowed or lost precision (a subnormal keeps fewer
+/// digits): their soft values are recomputed in log space (`System::repair_tiny_masses`).
+const TINY_MASS: f64 = 1e-290;
+
 /// Most refinement passes (each gains up to ~16 digits on the smallest masses).
 const MAX_REFINEMENTS: usize = 4;
 
@@ -65,7 +69,10 @@ fn refinement_contraction(n: usize, rho: f64) -> f64 {
 ///    pass also sums the expected features (they need the masses only normwise, which the LU
 ///    solve already gives);
 /// 7. fail with [`Error::Divergent`] if a mass is non-finite or negative (a nonnegative
-///    solution exists iff `rho < 1`).
+///    solution exists iff `rho < 1`);
+/// 8. recompute, by log-space backups, `h_soft` of the states whose scaled mass `x~` is below
+///    `1e-290` (their best path through the start costs ~670 nats more than the best overall:
+///    `x~` underflowed to 0, which read as `h_soft = inf`, or lost digits as a subnormal).
 ///
 /// Memory: the matrix (`8 n^2` bytes; 3.2 GB for `n = 20,000`), factored in place, plus
 /// `O(n^2 / 8)` bytes of predecessor bits during enumeration (freed before the matrix is
@@ -135,7 +142,7 @@ where
     let Masses { x, y, features } = masses;
     let d = &system.d;
     let d_star = system.nearest_goal();
-    let h_soft: Vec<f64> = (0..n)
+    let mut h_soft: Vec<f64> = (0..n)
         .map(|i| {
             if goal[i] {
                 0.0
@@ -144,6 +151,7 @@ where
             }
         })
         .collect();
+    system.repair_tiny_masses(&x, &mut h_soft, options)?;
     let d_soft: Vec<f64> = (0..n).map(|i| d[i] + soft_value(y[i])).collect();
     let states: Vec<G::State> = kept.iter().map(|&i| reach.states[i as usize]).collect();
     let rho = spectral.estimate.min(1.0 - f64::EPSILON);
@@ -414,6 +422,72 @@ impl<G: Successors + TransitionFeatures + Sync> System<'_, G> {
         let &t = self.index.get(&tr.next)?;
         let i = self.position[t as usize];
         (i != u32::MAX).then_some(i as usize)
+    }
+
+    /// Recomputes `h_soft` of the states whose scaled mass `x~` is below [`TINY_MASS`] (their
+    /// best path through the start costs ~670 nats more than the best path overall, so `x~`
+    /// has underflowed or lost its precision) by log-space Gauss–Seidel backups
+    /// `h(s) = -ln sum_t A(s, t) e^{-h(t)}` over those states, the others' values fixed. Started
+    /// from `+inf`, the backups increase every mass monotonically to the least fixed point
+    /// (the soft values; `rho < 1` was checked). Fails with [`Error::NotConverged`] after
+    /// `options.max_iterations` sweeps.
+    fn repair_tiny_masses(
+        &self,
+        x: &[f64],
+        h_soft: &mut [f64],
+        options: &ExactOptions,
+    ) -> Result<()> {
+        let bad: Vec<usize> = (0..x.len())
+            .filter(|&i| !self.goal[i] && !(x[i] > TINY_MASS))
+            .collect();
+        if bad.is_empty() {
+            return Ok(());
+        }
+        // Each bad state's row of the log soft adjacency: (target, ln A(s, t)).
+        let mut rows: Vec<Vec<(usize, f64)>> = Vec::with_capacity(bad.len());
+        let mut buf = Vec::new();
+        for &i in &bad {
+            let s = self.states[self.kept[i] as usize];
+            buf.clear();
+            self.graph.successors(&s, &mut buf);
+            let mut cache = CostCache::new();
+            let mut row = Vec::with_capacity(buf.len());
+            for tr in &buf {
+                if let Some(j) = self.relevant_index(tr) {
+                    row.push((j, cache.log_weight(self.graph, &s, tr, self.theta)?));
+                }
+            }
+            rows.push(row);
+            h_soft[i] = f64::INFINITY;
+        }
+        let mut terms = Vec::new();
+        let mut last_change = f64::INFINITY;
+        for _ in 0..options.max_iterations {
+            let mut change: f64 = 0.0;
+            for (&i, row) in bad.iter().zip(&rows) {
+                terms.clear();
+                terms.extend(row.iter().map(|&(j, lw)| lw - h_soft[j]));
+                let new = -crate::numerics::log_sum_exp(&terms);
+                let old = h_soft[i];
+                change = change.max(if new.to_bits() == old.to_bits() {
+                    0.0
+                } else if old.is_infinite() || new.is_infinite() {
+                    f64::INFINITY
+                } else {
+                    (new - old).abs()
+                });
+                h_soft[i] = new;
+            }
+            last_change = change;
+            if change <= options.tolerance {
+                return Ok(());
+            }
+        }
+        Err(Error::NotConverged {
+            method: "dense (log-space repair of underflowed soft values)",
+            iterations: options.max_iterations,
+            last_change,
+        })
     }
 
     /// `d*`, the hard distance of the nearest goal.

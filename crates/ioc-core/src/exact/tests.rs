@@ -13,9 +13,12 @@ const METHODS: [(&str, Solver); 2] = [
     ("sparse", sparse::<ExplicitGraph>),
 ];
 
+/// Within `tol` relative; equal infinities are close, an infinity is close to nothing else
+/// (a relative test alone would call `inf` close to anything: it hid a dense-solver bug).
 #[allow(clippy::float_cmp)] // exact equality makes equal infinities close
 fn close(a: f64, b: f64, tol: f64) -> bool {
-    a == b || (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs()))
+    a == b
+        || (a.is_finite() && b.is_finite() && (a - b).abs() <= tol * (1.0 + a.abs().max(b.abs())))
 }
 
 /// All paths from `s` to a goal of a DAG: (total mass, mass-weighted feature sums).
@@ -546,4 +549,43 @@ fn slow_co_reachability_propagation_falls_back_to_reverse_search() -> Result<()>
         }
     }
     Ok(())
+}
+
+/// A state whose best path from the start costs far more (~800 nats) than the best path
+/// overall: its scaled mass underflows in the dense solve, and its soft value must still be
+/// exact (it came out `+inf` before the log-space repair). 0 -> goal costs 1, 0 -> 1 costs
+/// 800, 1 -> goal 5, 1 -> 0 1; so h(1) = -ln(e^-5 + e^-(1 + h(0))) with h(0) ~ 1.
+#[test]
+fn far_off_path_states_keep_exact_soft_values() {
+    let graph = ExplicitGraph::builder(3, 1)
+        .edge(0, 2, &[1.0])
+        .edge(0, 1, &[800.0])
+        .edge(1, 2, &[5.0])
+        .edge(1, 0, &[1.0])
+        .build(0, &[2])
+        .unwrap();
+    let theta = [1.0];
+    // h(0) = -ln(e^-1 + e^-800 e^-h(1)): e^-800 vanishes next to e^-1 in f64.
+    let h0: f64 = 1.0;
+    let h1 = -((-5.0f64).exp() + (-(1.0 + h0)).exp()).ln();
+    for (name, solve) in METHODS {
+        let sol = solve(&graph, &theta, &ExactOptions::default()).unwrap();
+        let at = |s: u32| sol.states.iter().position(|&t| t == s).unwrap();
+        let near = |a: f64, b: f64| close(a, b, 1e-12);
+        assert!(
+            near(sol.h_soft[at(0)], h0),
+            "{name}: h(0) = {}",
+            sol.h_soft[at(0)]
+        );
+        assert!(
+            near(sol.h_soft[at(1)], h1),
+            "{name}: h(1) = {} vs {h1}",
+            sol.h_soft[at(1)]
+        );
+        assert!(
+            near(sol.log_partition, -h0),
+            "{name}: ln Z = {}",
+            sol.log_partition
+        );
+    }
 }
