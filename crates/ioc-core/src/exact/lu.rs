@@ -438,7 +438,9 @@ impl<G: Successors + TransitionFeatures + Sync> System<'_, G> {
         options: &ExactOptions,
     ) -> Result<()> {
         let bad: Vec<usize> = (0..x.len())
-            .filter(|&i| !self.goal[i] && !(x[i] > TINY_MASS))
+            .filter(|&i| {
+                !self.goal[i] && x[i].partial_cmp(&TINY_MASS) != Some(std::cmp::Ordering::Greater)
+            })
             .collect();
         if bad.is_empty() {
             return Ok(());
