@@ -1,0 +1,405 @@
+//! Fitting `M` and `M_f` to demonstrations (ch. 6, "Estimating the Quadratic Parameters"):
+//! maximum likelihood with L1 regularisation by accelerated Adagrad SGD ([`crate::optim`]),
+//! masked parameters, a projection that keeps `M_f` positive semi-definite and the action
+//! block `M_aa` positive definite, and back-off when an iterate leaves the domain (some
+//! `C_aa` not positive definite). Independent intention
+//! models fit in parallel ([`ValidFitParams::fit_many`]).
+
+use nalgebra::DMatrix;
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::demo::Demonstration;
+use crate::error::{Error, Result};
+use crate::gradient::gradient_with_pass;
+use crate::likelihood::check_demos;
+use crate::model::{LqrModel, Mask};
+use crate::optim::AcceleratedAdagrad;
+use crate::recursion::{QuadraticPass, symmetrize};
+
+/// What to fit: the starting model (its dynamics are kept; entries outside the masks keep
+/// their starting values) and the masks of trained entries of `M` and `M_f`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitSpec {
+    initial: LqrModel,
+    mask_m: Mask,
+    mask_f: Mask,
+}
+
+impl FitSpec {
+    /// Validated spec: mask dimensions `m+n` and `n`.
+    pub fn new(initial: LqrModel, mask_m: Mask, mask_f: Mask) -> Result<Self> {
+        let (n, na) = (initial.state_dim(), initial.action_dim());
+        if mask_m.dim() != n + na {
+            return Err(Error::InvalidParameter {
+                name: "mask_m",
+                reason: format!("dimension {} but M is {}x{}", mask_m.dim(), n + na, n + na),
+            });
+        }
+        if mask_f.dim() != n {
+            return Err(Error::InvalidParameter {
+                name: "mask_f",
+                reason: format!("dimension {} but M_f is {n}x{n}", mask_f.dim()),
+            });
+        }
+        Ok(Self {
+            initial,
+            mask_m,
+            mask_f,
+        })
+    }
+
+    /// The starting model.
+    #[must_use]
+    pub fn initial(&self) -> &LqrModel {
+        &self.initial
+    }
+}
+
+/// Fitting hyper-parameters (unchecked; [`FitParams::validate`] them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitParams {
+    /// Adagrad base step (in cost units, see `l1`). Default 0.2.
+    pub learning_rate: f64,
+    /// Nesterov momentum in `[0, 1)` (restarted whenever the full-batch objective rises).
+    /// Default 0.9.
+    pub momentum: f64,
+    /// L1 weight per demonstrated step on the trained entries in cost units (each entry
+    /// times the root mean square of its feature over the demonstrations). Default 0.
+    pub l1: f64,
+    /// Iterations. Default 500.
+    pub iterations: usize,
+    /// Demonstrations per stochastic gradient; 0 means all (full batch, deterministic
+    /// descent, and the best iterate is returned). Default 0.
+    pub batch_size: usize,
+    /// Smallest eigenvalue kept in the action block `M_aa`. Default 1e-4.
+    pub min_action_eigenvalue: f64,
+    /// Seed of the minibatch shuffling (`ChaCha8`). Default 0.
+    pub seed: u64,
+}
+
+impl Default for FitParams {
+    fn default() -> Self {
+        Self {
+            learning_rate: 0.2,
+            momentum: 0.9,
+            l1: 0.0,
+            iterations: 500,
+            batch_size: 0,
+            min_action_eigenvalue: 1e-4,
+            seed: 0,
+        }
+    }
+}
+
+/// Checked fitting parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ValidFitParams(FitParams);
+
+impl FitParams {
+    /// Checks ranges: positive finite rate and eigenvalue floor, momentum in `[0, 1)`,
+    /// `l1 >= 0`, at least one iteration.
+    pub fn validate(self) -> Result<ValidFitParams> {
+        let bad = |name, reason: &str| {
+            Err(Error::InvalidParameter {
+                name,
+                reason: reason.into(),
+            })
+        };
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return bad("learning_rate", "must be positive and finite");
+        }
+        if !(0.0..1.0).contains(&self.momentum) {
+            return bad("momentum", "must be in [0, 1)");
+        }
+        if !(self.l1.is_finite() && self.l1 >= 0.0) {
+            return bad("l1", "must be non-negative and finite");
+        }
+        if self.iterations == 0 {
+            return bad("iterations", "must be at least 1");
+        }
+        if !(self.min_action_eigenvalue.is_finite() && self.min_action_eigenvalue > 0.0) {
+            return bad("min_action_eigenvalue", "must be positive and finite");
+        }
+        Ok(ValidFitParams(self))
+    }
+}
+
+/// A fitted intention model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FittedModel {
+    /// The fitted model.
+    pub model: LqrModel,
+    /// Total training log-likelihood of the returned model.
+    pub log_likelihood: f64,
+    /// Number of demonstrated steps (actions) trained on.
+    pub steps: usize,
+    /// The regularised objective (negative log-likelihood per step + L1) at each iteration's
+    /// look-ahead point (on the minibatch when batching).
+    pub trace: Vec<f64>,
+}
+
+/// Parameter vector <-> matrices.
+struct Layout<'a> {
+    spec: &'a FitSpec,
+    entries_m: Vec<(usize, usize)>,
+    entries_f: Vec<(usize, usize)>,
+    /// Per-parameter scale: the root mean square of its feature over the demonstrations.
+    /// Parameters are optimised as `theta = M_ij * scale`, i.e. in units of cost per step, so
+    /// that Adagrad's per-coordinate steps are comparable across features of very different
+    /// magnitudes (the hand model's accelerations are `1/dt` times its velocities).
+    scale: Vec<f64>,
+    floor: f64,
+}
+
+impl Layout<'_> {
+    fn pack(&self, m: &DMatrix<f64>, mf: &DMatrix<f64>) -> Vec<f64> {
+        self.entries_m
+            .iter()
+            .map(|&(i, j)| m[(i, j)])
+            .chain(self.entries_f.iter().map(|&(i, j)| mf[(i, j)]))
+            .zip(&self.scale)
+            .map(|(v, s)| v * s)
+            .collect()
+    }
+
+    fn unpack(&self, theta: &[f64]) -> (DMatrix<f64>, DMatrix<f64>) {
+        let mut m = self.spec.initial.m().clone();
+        let mut mf = self.spec.initial.m_f().clone();
+        let k = self.entries_m.len();
+        let (pm, pf) = theta.split_at(k);
+        let (sm, sf) = self.scale.split_at(k);
+        for ((&(i, j), &v), &sc) in self.entries_m.iter().zip(pm).zip(sm) {
+            m[(i, j)] = v / sc;
+            m[(j, i)] = v / sc;
+        }
+        for ((&(i, j), &v), &sc) in self.entries_f.iter().zip(pf).zip(sf) {
+            let v = v / sc;
+            mf[(i, j)] = v;
+            mf[(j, i)] = v;
+        }
+        (m, mf)
+    }
+
+    /// `M_f` projected onto the PSD cone (eigenvalue clipping; fixed entries restored, exact
+    /// for principal masks) and the action block `M_aa` lifted to the eigenvalue floor on its
+    /// free diagonal. `M` itself is not forced PSD: only `C_aa > 0` is needed, the recursion
+    /// checks it, and a clipping projection in the wrong metric stalls the descent when the
+    /// optimum lies on the cone's boundary (the hand model's constant row).
+    fn project(&self, theta: &mut [f64]) {
+        let (m, mut mf) = self.unpack(theta);
+        clip_psd(&mut mf);
+        let na = self.spec.initial.action_dim();
+        let packed = self.pack(&m, &mf);
+        let (mut m, mf) = self.unpack(&packed);
+        let lo = crate::model::min_eigenvalue(&m.view((0, 0), (na, na)).into_owned());
+        if lo < self.floor {
+            for i in 0..na {
+                if self.spec.mask_m.is_free(i, i) {
+                    m[(i, i)] += self.floor - lo;
+                }
+            }
+        }
+        theta.copy_from_slice(&self.pack(&m, &mf));
+    }
+
+    fn model(&self, theta: &[f64]) -> Result<LqrModel> {
+        let (m, mf) = self.unpack(theta);
+        LqrModel::new(self.spec.initial.dynamics().clone(), m, mf)
+    }
+
+    /// Gradient of the negative log-likelihood per step in parameter coordinates.
+    fn descent_direction(&self, gm: &DMatrix<f64>, gf: &DMatrix<f64>, scale: f64) -> Vec<f64> {
+        let sym = |g: &DMatrix<f64>, i: usize, j: usize| {
+            if i == j { g[(i, i)] } else { 2.0 * g[(i, j)] }
+        };
+        self.entries_m
+            .iter()
+            .map(|&(i, j)| -sym(gm, i, j) * scale)
+            .chain(self.entries_f.iter().map(|&(i, j)| -sym(gf, i, j) * scale))
+            .zip(&self.scale)
+            .map(|(g, s)| g / s)
+            .collect()
+    }
+}
+
+/// Root mean square of each trained feature (`x_i x_j`, or `e_i e_j` with `e = s_T - s_G`)
+/// over the demonstrations; 1 for features that are identically zero.
+fn feature_scales(
+    entries_m: &[(usize, usize)],
+    entries_f: &[(usize, usize)],
+    demos: &[Demonstration],
+) -> Vec<f64> {
+    let mut sm = vec![0.0; entries_m.len()];
+    let mut sf = vec![0.0; entries_f.len()];
+    let (mut steps, mut finals) = (0.0, 0.0);
+    for d in demos {
+        let na = d.actions().nrows();
+        let x = |t: usize, i: usize| {
+            if i < na {
+                d.actions()[(i, t)]
+            } else {
+                d.states()[(i - na, t)]
+            }
+        };
+        for t in 0..d.horizon() {
+            for (acc, &(i, j)) in sm.iter_mut().zip(entries_m) {
+                *acc += (x(t, i) * x(t, j)).powi(2);
+            }
+            steps += 1.0;
+        }
+        let e = d.states().column(d.horizon()) - d.goal();
+        for (acc, &(i, j)) in sf.iter_mut().zip(entries_f) {
+            *acc += (e[i] * e[j]).powi(2);
+        }
+        finals += 1.0;
+    }
+    let finish = |acc: f64, count: f64| {
+        let r = (acc / count).sqrt();
+        if r > 1e-12 && r.is_finite() { r } else { 1.0 }
+    };
+    sm.into_iter()
+        .map(|a| finish(a, steps))
+        .chain(sf.into_iter().map(|a| finish(a, finals)))
+        .collect()
+}
+
+fn clip_psd(m: &mut DMatrix<f64>) {
+    let eig = m.clone().symmetric_eigen();
+    if eig.eigenvalues.min() >= 0.0 {
+        return;
+    }
+    let clipped = eig.eigenvalues.map(|l| l.max(0.0));
+    *m = &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose();
+    symmetrize(m);
+}
+
+/// Objective and descent direction at `theta` on `demos`.
+fn evaluate(
+    layout: &Layout<'_>,
+    theta: &[f64],
+    demos: &[Demonstration],
+    horizon: usize,
+    l1: f64,
+) -> Result<(f64, f64, Vec<f64>)> {
+    let model = layout.model(theta)?;
+    let quad = QuadraticPass::new(&model, horizon)?;
+    let g = gradient_with_pass(&model, &quad, demos)?;
+    let scale = 1.0 / g.steps as f64;
+    let penalty: f64 = theta.iter().map(|x| x.abs()).sum::<f64>() * l1;
+    let objective = -g.log_likelihood * scale + penalty;
+    Ok((
+        objective,
+        g.log_likelihood,
+        layout.descent_direction(&g.m, &g.m_f, scale),
+    ))
+}
+
+impl ValidFitParams {
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &FitParams {
+        &self.0
+    }
+
+    /// Fits one intention model to `demos`. Each iteration costs one quadratic pass
+    /// (O(T (m+n)^3)) plus O(T (m+n)^2 n) per demonstration (parallel over demonstrations).
+    pub fn fit(&self, spec: &FitSpec, demos: &[Demonstration]) -> Result<FittedModel> {
+        let p = &self.0;
+        let horizon = check_demos(spec.initial(), demos)?;
+        let entries_m = spec.mask_m.upper_entries();
+        let entries_f = spec.mask_f.upper_entries();
+        let scale = feature_scales(&entries_m, &entries_f, demos);
+        let layout = Layout {
+            spec,
+            entries_m,
+            entries_f,
+            scale,
+            floor: p.min_action_eigenvalue,
+        };
+        let mut project = |x: &mut [f64]| layout.project(x);
+        let mut theta = layout.pack(spec.initial.m(), spec.initial.m_f());
+        project(&mut theta);
+        let mut opt = AcceleratedAdagrad::new(&theta, p.learning_rate, p.momentum, p.l1);
+        let mut good = theta.clone();
+        let full = p.batch_size == 0 || p.batch_size >= demos.len();
+        let mut order: Vec<usize> = (0..demos.len()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
+        let mut cursor = demos.len();
+        let mut batch: Vec<Demonstration> = Vec::new();
+        let mut best: Option<(f64, f64, Vec<f64>)> = None;
+        let mut trace = Vec::with_capacity(p.iterations);
+        for _ in 0..p.iterations {
+            let set: &[Demonstration] = if full {
+                demos
+            } else {
+                if cursor + p.batch_size > demos.len() {
+                    order.shuffle(&mut rng);
+                    cursor = 0;
+                }
+                batch.clear();
+                batch.extend(
+                    order[cursor..cursor + p.batch_size]
+                        .iter()
+                        .map(|&i| demos[i].clone()),
+                );
+                cursor += p.batch_size;
+                &batch
+            };
+            let mut y = opt.look_ahead(&theta, &mut project);
+            let mut evaluated = evaluate(&layout, &y, set, horizon, p.l1);
+            if evaluated.is_err() {
+                // The point left the domain (some C_aa not positive definite): drop the
+                // momentum and back off towards the last point that evaluated.
+                opt.reset_momentum(&theta);
+                y.clone_from(&theta);
+                for _ in 0..40 {
+                    evaluated = evaluate(&layout, &y, set, horizon, p.l1);
+                    if evaluated.is_ok() {
+                        break;
+                    }
+                    for (yi, gi) in y.iter_mut().zip(&good) {
+                        *yi = 0.5 * (*yi + gi);
+                    }
+                }
+                theta.clone_from(&y);
+                opt.reset_momentum(&theta);
+            }
+            let (objective, ll, dir) = evaluated?;
+            good.clone_from(&y);
+            // Adaptive restart (O'Donoghue & Candes 2015): when the full-batch objective
+            // rises, the momentum is carrying the iterate uphill; drop it.
+            let rose = full && trace.last().is_some_and(|&prev| objective > prev);
+            trace.push(objective);
+            if full && best.as_ref().is_none_or(|b| objective < b.0) {
+                best = Some((objective, ll, y.clone()));
+            }
+            opt.step(&mut theta, &y, &dir, &mut project);
+            if rose {
+                opt.reset_momentum(&theta);
+            }
+        }
+        let (log_likelihood, theta) = if let Some((_, ll, y)) = best {
+            (ll, y)
+        } else {
+            let (_, ll, _) = evaluate(&layout, &theta, demos, horizon, p.l1)?;
+            (ll, theta)
+        };
+        Ok(FittedModel {
+            model: layout.model(&theta)?,
+            log_likelihood,
+            steps: demos.iter().map(Demonstration::horizon).sum(),
+            trace,
+        })
+    }
+
+    /// Fits independent intention models in parallel (rayon), one per `(spec, demos)` job.
+    pub fn fit_many(&self, jobs: &[(FitSpec, Vec<Demonstration>)]) -> Result<Vec<FittedModel>> {
+        jobs.par_iter()
+            .map(|(spec, demos)| self.fit(spec, demos))
+            .collect()
+    }
+}

@@ -1,0 +1,29 @@
+#![doc = include_str!("../README.md")]
+
+pub mod demo;
+pub mod error;
+pub mod fit;
+pub mod gradient;
+pub mod hand;
+pub mod likelihood;
+pub mod model;
+pub mod moments;
+pub mod optim;
+pub mod predict;
+pub mod prior;
+pub mod recursion;
+pub mod sample;
+
+pub use demo::{Demonstration, average_step_distance};
+pub use error::{Error, Result};
+pub use fit::{FitParams, FitSpec, FittedModel, ValidFitParams};
+pub use gradient::{Gradient, gradient};
+pub use likelihood::{log_likelihood, log_likelihood_many, prefix_log_likelihood};
+pub use model::{Dynamics, LqrModel, Mask};
+pub use moments::Moments;
+pub use optim::AcceleratedAdagrad;
+pub use predict::{Candidate, IntentionModel, Observation, Posterior, Predictor};
+pub use prior::{
+    DistancePrior, FlatPrior, Hypothesis, MarkovPrior, Prior, PriorContext, ProductPrior,
+};
+pub use recursion::{LinearPass, Policy, QuadraticPass};

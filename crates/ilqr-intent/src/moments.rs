@@ -1,0 +1,78 @@
+//! Forward Gaussian moment propagation under the MaxEnt policy (the state/action Gaussians
+//! derived after eq. 6.6): the state, action and joint `x = [a; s]` distributions at every
+//! time, from a Gaussian start.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::Result;
+use crate::model::{check_finite, check_len, check_shape};
+use crate::recursion::{Policy, symmetrize};
+
+/// Means and covariances of `x_t = [a_t; s_t]` for `t < T` and of `s_T`.
+#[derive(Debug, Clone)]
+pub struct Moments {
+    /// `E[x_t]`, `t = 0..T`.
+    pub x_mean: Vec<DVector<f64>>,
+    /// `Cov[x_t]`, `t = 0..T`.
+    pub x_cov: Vec<DMatrix<f64>>,
+    /// `E[s_T]`.
+    pub final_mean: DVector<f64>,
+    /// `Cov[s_T]`.
+    pub final_cov: DMatrix<f64>,
+}
+
+impl Moments {
+    /// Second moment `E[x_t x_t^T] = Cov + mean mean^T` (the feature expectation of eq. 6.3).
+    #[must_use]
+    pub fn x_second_moment(&self, t: usize) -> DMatrix<f64> {
+        &self.x_cov[t] + &self.x_mean[t] * self.x_mean[t].transpose()
+    }
+}
+
+impl Policy<'_> {
+    /// Propagates `s_0 ~ N(start_mean, start_cov)` through the policy and the noisy dynamics:
+    /// `a = K s + k + eps`, `s' = A s + B a + w`. O(T (m+n)^2 n).
+    pub fn moments(&self, start_mean: &DVector<f64>, start_cov: &DMatrix<f64>) -> Result<Moments> {
+        let model = self.model();
+        let (n, na) = (model.state_dim(), model.action_dim());
+        check_len("start mean", start_mean, n)?;
+        check_shape("start covariance", start_cov, n, n)?;
+        check_finite("start mean", start_mean)?;
+        check_finite("start covariance", start_cov)?;
+        let (a, b) = (model.dynamics().a(), model.dynamics().b());
+        let mut w = DMatrix::zeros(n, n + na);
+        w.view_mut((0, 0), (n, na)).copy_from(b);
+        w.view_mut((0, na), (n, n)).copy_from(a);
+        let mut mean = start_mean.clone();
+        let mut cov = start_cov.clone();
+        let horizon = self.horizon();
+        let mut x_mean = Vec::with_capacity(horizon);
+        let mut x_cov = Vec::with_capacity(horizon);
+        for t in 0..horizon {
+            let gain = self.gain(t);
+            let ma = self.mean(t, &mean);
+            let c_as = gain * &cov;
+            let c_aa = self.covariance(t) + &c_as * gain.transpose();
+            let mut xc = DMatrix::zeros(n + na, n + na);
+            xc.view_mut((0, 0), (na, na)).copy_from(&c_aa);
+            xc.view_mut((0, na), (na, n)).copy_from(&c_as);
+            xc.view_mut((na, 0), (n, na)).tr_copy_from(&c_as);
+            xc.view_mut((na, na), (n, n)).copy_from(&cov);
+            symmetrize(&mut xc);
+            let mut xm = DVector::zeros(n + na);
+            xm.rows_mut(0, na).copy_from(&ma);
+            xm.rows_mut(na, n).copy_from(&mean);
+            mean = &w * &xm;
+            cov = &w * &xc * w.transpose() + model.dynamics().sigma();
+            symmetrize(&mut cov);
+            x_mean.push(xm);
+            x_cov.push(xc);
+        }
+        Ok(Moments {
+            x_mean,
+            x_cov,
+            final_mean: mean,
+            final_cov: cov,
+        })
+    }
+}

@@ -1,0 +1,367 @@
+//! The soft (maximum-entropy) LQR backward recursion in cost form (thesis eqs. 6.4–6.6 and the
+//! matrix updates after them; derivation in `docs/inverse-lqr.md`).
+//!
+//! Everything is indexed by *steps to go* `k = T - t`, not by time: the dynamics and costs are
+//! stationary, so one pass to the largest horizon serves every shorter horizon. The pass is
+//! split in two because the quadratic terms (`D_k`, `C_k`, the gain `K_k`, the covariance) do
+//! not depend on the goal, while the linear terms (`G_k`, the feed-forward `k_k`) are linear in
+//! it: [`QuadraticPass`] is computed once per (model, horizon), [`LinearPass`] per goal in
+//! O(T n^2).
+
+use std::borrow::Cow;
+use std::f64::consts::PI;
+
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
+
+use crate::error::{Error, Result};
+use crate::model::{LqrModel, check_finite, check_len, min_eigenvalue, stack};
+
+/// One backward step at `k` steps to go.
+#[derive(Debug, Clone)]
+pub(crate) struct Step {
+    /// `C_aa = M_aa + B^T D_{k-1} B`: the policy's precision.
+    pub c_aa: DMatrix<f64>,
+    pub chol: Cholesky<f64, Dyn>,
+    /// `C_aa^{-1}`: the policy's covariance.
+    pub cov: DMatrix<f64>,
+    /// `K_k = -C_aa^{-1} C_as`.
+    pub gain: DMatrix<f64>,
+    /// `K_k^T`.
+    pub gain_t: DMatrix<f64>,
+    /// `A + B K_k`: the closed-loop state matrix.
+    pub closed: DMatrix<f64>,
+    /// `log |C_aa|`.
+    pub log_det: f64,
+}
+
+/// The goal-independent part of the backward pass up to a horizon: `D_k` for
+/// `k = 0..=horizon` and, for `k = 1..=horizon`, `C_aa`, the gain `K_k` and the policy
+/// covariance `C_aa^{-1}`.
+///
+/// Recursion (cost form, `x = [a; s]`): `D_0 = M_f`;
+/// `C = M + [B A]^T D_{k-1} [B A]`, `K_k = -C_aa^{-1} C_as`, `D_k = C_ss + C_sa K_k`.
+#[derive(Debug, Clone)]
+pub struct QuadraticPass {
+    pub(crate) d: Vec<DMatrix<f64>>,
+    pub(crate) steps: Vec<Step>,
+}
+
+impl QuadraticPass {
+    /// Runs the quadratic recursion to `horizon` steps. O(horizon (m+n)^3).
+    ///
+    /// Fails with [`Error::NotPositiveDefinite`] naming the step if some `C_aa` is not
+    /// positive definite, and with [`Error::Numerical`] if the recursion overflows.
+    pub fn new(model: &LqrModel, horizon: usize) -> Result<Self> {
+        if horizon == 0 {
+            return Err(Error::Horizon {
+                horizon,
+                reason: "must be at least 1".into(),
+            });
+        }
+        let (n, na) = (model.state_dim(), model.action_dim());
+        let (a, b, m) = (model.dynamics().a(), model.dynamics().b(), model.m());
+        let maa = m.view((0, 0), (na, na));
+        let mas = m.view((0, na), (na, n));
+        let mss = m.view((na, na), (n, n));
+        let mut d = Vec::with_capacity(horizon + 1);
+        d.push(model.m_f().clone());
+        let mut steps = Vec::with_capacity(horizon);
+        let mut btd = DMatrix::zeros(na, n);
+        let mut atd = DMatrix::zeros(n, n);
+        for k in 1..=horizon {
+            let dn = &d[k - 1];
+            btd.gemm_tr(1.0, b, dn, 0.0);
+            atd.gemm_tr(1.0, a, dn, 0.0);
+            let mut c_aa = maa.into_owned();
+            c_aa.gemm(1.0, &btd, b, 1.0);
+            let mut c_as = mas.into_owned();
+            c_as.gemm(1.0, &btd, a, 1.0);
+            let mut c_ss = mss.into_owned();
+            c_ss.gemm(1.0, &atd, a, 1.0);
+            symmetrize(&mut c_aa);
+            let Some(chol) = c_aa.clone().cholesky() else {
+                return Err(Error::NotPositiveDefinite {
+                    what: format!("C_aa at {k} steps to go"),
+                    kind: "",
+                    min_eigenvalue: min_eigenvalue(&c_aa),
+                });
+            };
+            let mut gain = chol.solve(&c_as);
+            gain.neg_mut();
+            // D_k = C_ss + C_as^T K_k (the Schur complement of C_aa).
+            let mut dk = c_ss;
+            dk.gemm_tr(1.0, &c_as, &gain, 1.0);
+            symmetrize(&mut dk);
+            let mut closed = a.clone();
+            closed.gemm(1.0, b, &gain, 1.0);
+            let cov = chol.inverse();
+            let log_det = 2.0
+                * chol
+                    .l_dirty()
+                    .diagonal()
+                    .iter()
+                    .map(|x| x.ln())
+                    .sum::<f64>();
+            if !log_det.is_finite() || dk.iter().any(|x| !x.is_finite()) {
+                return Err(Error::Numerical {
+                    what: format!("backward recursion at {k} steps to go"),
+                });
+            }
+            d.push(dk);
+            steps.push(Step {
+                c_aa,
+                chol,
+                cov,
+                gain_t: gain.transpose(),
+                gain,
+                closed,
+                log_det,
+            });
+        }
+        Ok(Self { d, steps })
+    }
+
+    /// The largest horizon this pass serves.
+    #[must_use]
+    pub fn horizon(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// `D_k` (value Hessian at `k` steps to go), `k <= horizon`.
+    #[must_use]
+    pub fn value_hessian(&self, k: usize) -> &DMatrix<f64> {
+        &self.d[k]
+    }
+
+    /// Feedback gain `K_k` (`m x n`) at `k` steps to go, `1 <= k <= horizon`.
+    #[must_use]
+    pub fn gain(&self, k: usize) -> &DMatrix<f64> {
+        &self.steps[k - 1].gain
+    }
+
+    /// Policy covariance `C_aa^{-1}` at `k` steps to go, `1 <= k <= horizon`.
+    #[must_use]
+    pub fn covariance(&self, k: usize) -> &DMatrix<f64> {
+        &self.steps[k - 1].cov
+    }
+
+    pub(crate) fn step(&self, k: usize) -> &Step {
+        &self.steps[k - 1]
+    }
+}
+
+/// The goal-dependent part of the backward pass: `G_k` (value gradient), the feed-forward
+/// term `k_k = -C_aa^{-1} B^T G_{k-1}` and the value constants `c_k`, for one goal.
+///
+/// `G_0 = -M_f s_G`, `G_k = (A + B K_k)^T G_{k-1}`: linear in `s_G`.
+#[derive(Debug, Clone)]
+pub struct LinearPass {
+    pub(crate) g: Vec<DVector<f64>>,
+    pub(crate) ff: Vec<DVector<f64>>,
+    pub(crate) c: Vec<f64>,
+}
+
+impl LinearPass {
+    /// Runs the linear recursion for `goal` over the quadratic pass's horizon. O(T n^2).
+    pub fn new(model: &LqrModel, quad: &QuadraticPass, goal: &DVector<f64>) -> Result<Self> {
+        let n = model.state_dim();
+        check_len("goal", goal, n)?;
+        check_finite("goal", goal)?;
+        let na = model.action_dim();
+        let (b, sigma) = (model.dynamics().b(), model.dynamics().sigma());
+        let h = quad.horizon();
+        let mut g = Vec::with_capacity(h + 1);
+        let mut ff = Vec::with_capacity(h);
+        let mut c = Vec::with_capacity(h + 1);
+        let mf_goal = model.m_f() * goal;
+        g.push(-&mf_goal);
+        c.push(0.5 * goal.dot(&mf_goal));
+        let mut fa = DVector::zeros(na);
+        let half_log_2pi = 0.5 * na as f64 * (2.0 * PI).ln();
+        for k in 1..=h {
+            let st = quad.step(k);
+            let gp = &g[k - 1];
+            fa.gemv_tr(1.0, b, gp, 0.0);
+            let mut f = st.chol.solve(&fa);
+            f.neg_mut();
+            let mut gk = DVector::zeros(n);
+            gk.gemv_tr(1.0, &st.closed, gp, 0.0);
+            let noise = 0.5 * quad.d[k - 1].component_mul(sigma).sum();
+            // V constant: q - (1/2) F_a^T C_aa^{-1} F_a - (m/2) log 2 pi + (1/2) log |C_aa|.
+            let ck = c[k - 1] + noise + 0.5 * fa.dot(&f) - half_log_2pi + 0.5 * st.log_det;
+            g.push(gk);
+            ff.push(f);
+            c.push(ck);
+        }
+        Ok(Self { g, ff, c })
+    }
+
+    /// Value gradient `G_k` at `k` steps to go.
+    #[must_use]
+    pub fn value_gradient(&self, k: usize) -> &DVector<f64> {
+        &self.g[k]
+    }
+
+    /// Feed-forward term `k_k` at `k` steps to go, `k >= 1`.
+    #[must_use]
+    pub fn feed_forward(&self, k: usize) -> &DVector<f64> {
+        &self.ff[k - 1]
+    }
+
+    /// Value constant `c_k` at `k` steps to go.
+    #[must_use]
+    pub fn value_constant(&self, k: usize) -> f64 {
+        self.c[k]
+    }
+}
+
+/// The soft-optimal (MaxEnt) policy of a model for one goal and horizon `T`:
+/// `pi_t(a | s) = N(a; K_{T-t} s + k_{T-t}, C_aa^{-1})` for `t = 0..T-1` (eq. 6.4).
+#[derive(Debug, Clone)]
+pub struct Policy<'a> {
+    model: &'a LqrModel,
+    quad: Cow<'a, QuadraticPass>,
+    lin: LinearPass,
+    horizon: usize,
+}
+
+impl<'a> Policy<'a> {
+    /// The policy for `goal` over `horizon` steps. O(horizon (m+n)^3).
+    pub fn new(model: &'a LqrModel, horizon: usize, goal: &DVector<f64>) -> Result<Self> {
+        let quad = QuadraticPass::new(model, horizon)?;
+        let lin = LinearPass::new(model, &quad, goal)?;
+        Ok(Self {
+            model,
+            quad: Cow::Owned(quad),
+            lin,
+            horizon,
+        })
+    }
+
+    /// The policy reusing a precomputed quadratic pass (its horizon must be at least
+    /// `horizon`). O(horizon n^2).
+    pub fn with_pass(
+        model: &'a LqrModel,
+        quad: &'a QuadraticPass,
+        horizon: usize,
+        goal: &DVector<f64>,
+    ) -> Result<Self> {
+        if horizon == 0 || horizon > quad.horizon() {
+            return Err(Error::Horizon {
+                horizon,
+                reason: format!("must be in 1..={}", quad.horizon()),
+            });
+        }
+        let lin = LinearPass::new(model, quad, goal)?;
+        Ok(Self {
+            model,
+            quad: Cow::Borrowed(quad),
+            lin,
+            horizon,
+        })
+    }
+
+    /// The model.
+    #[must_use]
+    pub fn model(&self) -> &LqrModel {
+        self.model
+    }
+
+    /// The horizon `T`.
+    #[must_use]
+    pub fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    pub(crate) fn quad(&self) -> &QuadraticPass {
+        &self.quad
+    }
+
+    fn steps_to_go(&self, t: usize) -> usize {
+        assert!(t < self.horizon, "time {t} outside 0..{}", self.horizon);
+        self.horizon - t
+    }
+
+    /// Feedback gain `K` at time `t < T`.
+    #[must_use]
+    pub fn gain(&self, t: usize) -> &DMatrix<f64> {
+        self.quad.gain(self.steps_to_go(t))
+    }
+
+    /// Feed-forward term `k` at time `t < T`.
+    #[must_use]
+    pub fn feed_forward(&self, t: usize) -> &DVector<f64> {
+        self.lin.feed_forward(self.steps_to_go(t))
+    }
+
+    /// Mean action `K s + k` at time `t < T`. O(mn).
+    #[must_use]
+    pub fn mean(&self, t: usize, s: &DVector<f64>) -> DVector<f64> {
+        let k = self.steps_to_go(t);
+        let mut mu = self.lin.feed_forward(k).clone();
+        mu.gemv(1.0, self.quad.gain(k), s, 1.0);
+        mu
+    }
+
+    /// Action covariance `C_aa^{-1}` at time `t < T`.
+    #[must_use]
+    pub fn covariance(&self, t: usize) -> &DMatrix<f64> {
+        self.quad.covariance(self.steps_to_go(t))
+    }
+
+    /// Exact `log pi_t(a | s) = -(1/2) r^T C_aa r + (1/2) log |C_aa| - (m/2) log 2 pi`,
+    /// `r = a - K s - k`. O(mn + m^2).
+    #[must_use]
+    pub fn log_prob(&self, t: usize, s: &DVector<f64>, a: &DVector<f64>) -> f64 {
+        let k = self.steps_to_go(t);
+        let r = a - self.mean(t, s);
+        log_gaussian(self.quad.step(k), &r)
+    }
+
+    /// Soft value `V_t(s) = (1/2) s^T D s + s^T G + c` at time `t <= T` (`V_T` is the final
+    /// cost). O(n^2).
+    #[must_use]
+    pub fn value(&self, t: usize, s: &DVector<f64>) -> f64 {
+        assert!(
+            t <= self.horizon,
+            "time {t} beyond horizon {}",
+            self.horizon
+        );
+        let k = self.horizon - t;
+        0.5 * s.dot(&(&self.quad.d[k] * s)) + s.dot(&self.lin.g[k]) + self.lin.c[k]
+    }
+
+    /// Soft state-action value `Q_t(s, a) = (1/2) x^T M x + E[V_{t+1}(A s + B a + w)]`
+    /// (eq. 6.5), `t < T`. O((m+n)^2).
+    #[must_use]
+    pub fn q_value(&self, t: usize, s: &DVector<f64>, a: &DVector<f64>) -> f64 {
+        let k = self.steps_to_go(t);
+        let dynm = self.model.dynamics();
+        let next = dynm.a() * s + dynm.b() * a;
+        let noise = 0.5 * self.quad.d[k - 1].component_mul(dynm.sigma()).sum();
+        let x = stack(a, s);
+        0.5 * x.dot(&(self.model.m() * &x))
+            + 0.5 * next.dot(&(&self.quad.d[k - 1] * &next))
+            + next.dot(&self.lin.g[k - 1])
+            + self.lin.c[k - 1]
+            + noise
+    }
+}
+
+/// `log N(r; 0, C_aa^{-1})` with precision `C_aa`.
+pub(crate) fn log_gaussian(step: &Step, r: &DVector<f64>) -> f64 {
+    let na = r.len() as f64;
+    let quad = r.dot(&(&step.c_aa * r));
+    -0.5 * quad + 0.5 * step.log_det - 0.5 * na * (2.0 * PI).ln()
+}
+
+pub(crate) fn symmetrize(m: &mut DMatrix<f64>) {
+    let n = m.nrows();
+    for i in 0..n {
+        for j in (i + 1)..n {
+            let v = 0.5 * (m[(i, j)] + m[(j, i)]);
+            m[(i, j)] = v;
+            m[(j, i)] = v;
+        }
+    }
+}
