@@ -14,8 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::demo::Demonstration;
 use crate::error::{Error, Result};
-use crate::gradient::gradient_with_pass;
-use crate::likelihood::check_demos;
+use crate::gradient::{DemoStats, gradient_with_stats};
 use crate::model::{LqrModel, Mask};
 use crate::optim::AcceleratedAdagrad;
 use crate::recursion::{QuadraticPass, symmetrize};
@@ -277,17 +276,16 @@ fn clip_psd(m: &mut DMatrix<f64>) {
     symmetrize(m);
 }
 
-/// Objective and descent direction at `theta` on `demos`.
+/// Objective and descent direction at `theta` on the demonstrations summarised by `stats`.
 fn evaluate(
     layout: &Layout<'_>,
     theta: &[f64],
-    demos: &[Demonstration],
-    horizon: usize,
+    stats: &DemoStats,
     l1: f64,
 ) -> Result<(f64, f64, Vec<f64>)> {
     let model = layout.model(theta)?;
-    let quad = QuadraticPass::new(&model, horizon)?;
-    let g = gradient_with_pass(&model, &quad, demos)?;
+    let quad = QuadraticPass::new(&model, stats.horizon())?;
+    let g = gradient_with_stats(&model, &quad, stats)?;
     let scale = 1.0 / g.steps as f64;
     let penalty: f64 = theta.iter().map(|x| x.abs()).sum::<f64>() * l1;
     let objective = -g.log_likelihood * scale + penalty;
@@ -305,11 +303,13 @@ impl ValidFitParams {
         &self.0
     }
 
-    /// Fits one intention model to `demos`. Each iteration costs one quadratic pass
-    /// (O(T (m+n)^3)) plus O(T (m+n)^2 n) per demonstration (parallel over demonstrations).
+    /// Fits one intention model to `demos`. The demonstrations' parameter-free statistics
+    /// are gathered once (O(total steps (2n+m)^2); per minibatch when batching); each
+    /// iteration then costs one quadratic pass and one aggregated moment recursion,
+    /// O(T (m+n)^3), independent of the number of demonstrations.
     pub fn fit(&self, spec: &FitSpec, demos: &[Demonstration]) -> Result<FittedModel> {
         let p = &self.0;
-        let horizon = check_demos(spec.initial(), demos)?;
+        let all = DemoStats::new(spec.initial(), demos)?;
         let entries_m = spec.mask_m.upper_entries();
         let entries_f = spec.mask_f.upper_entries();
         let scale = feature_scales(&entries_m, &entries_f, demos);
@@ -330,11 +330,12 @@ impl ValidFitParams {
         let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
         let mut cursor = demos.len();
         let mut batch: Vec<Demonstration> = Vec::new();
+        let mut batch_stats: Option<DemoStats> = None;
         let mut best: Option<(f64, f64, Vec<f64>)> = None;
         let mut trace = Vec::with_capacity(p.iterations);
         for _ in 0..p.iterations {
-            let set: &[Demonstration] = if full {
-                demos
+            let set: &DemoStats = if full {
+                &all
             } else {
                 if cursor + p.batch_size > demos.len() {
                     order.shuffle(&mut rng);
@@ -347,17 +348,17 @@ impl ValidFitParams {
                         .map(|&i| demos[i].clone()),
                 );
                 cursor += p.batch_size;
-                &batch
+                batch_stats.insert(DemoStats::new(spec.initial(), &batch)?)
             };
             let mut y = opt.look_ahead(&theta, &mut project);
-            let mut evaluated = evaluate(&layout, &y, set, horizon, p.l1);
+            let mut evaluated = evaluate(&layout, &y, set, p.l1);
             if evaluated.is_err() {
                 // The point left the domain (some C_aa not positive definite): drop the
                 // momentum and back off towards the last point that evaluated.
                 opt.reset_momentum(&theta);
                 y.clone_from(&theta);
                 for _ in 0..40 {
-                    evaluated = evaluate(&layout, &y, set, horizon, p.l1);
+                    evaluated = evaluate(&layout, &y, set, p.l1);
                     if evaluated.is_ok() {
                         break;
                     }
@@ -385,13 +386,13 @@ impl ValidFitParams {
         let (log_likelihood, theta) = if let Some((_, ll, y)) = best {
             (ll, y)
         } else {
-            let (_, ll, _) = evaluate(&layout, &theta, demos, horizon, p.l1)?;
+            let (_, ll, _) = evaluate(&layout, &theta, &all, p.l1)?;
             (ll, theta)
         };
         Ok(FittedModel {
             model: layout.model(&theta)?,
             log_likelihood,
-            steps: demos.iter().map(Demonstration::horizon).sum(),
+            steps: all.steps(),
             trace,
         })
     }

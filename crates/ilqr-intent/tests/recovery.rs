@@ -102,11 +102,14 @@ fn hand_model_with_thesis_masks_recovers_held_out_likelihood() {
             })
             .collect()
     };
-    let train = sample_hand(150, 3);
+    // 600 x 20 steps: the fit is converged by ~1600 iterations; what remains of the gap is
+    // estimation error of the 61 free parameters (with 150 demonstrations the converged fit
+    // sat at 0.89%, beating the true model on its training set by 24 nats).
+    let train = sample_hand(600, 3);
     let test = sample_hand(60, 4);
     let spec = FitSpec::new(base.clone(), mask_m.clone(), mask_f.clone()).unwrap();
     let fitted = FitParams {
-        iterations: 800,
+        iterations: 2000,
         ..FitParams::default()
     }
     .validate()
@@ -137,4 +140,34 @@ fn hand_model_with_thesis_masks_recovers_held_out_likelihood() {
     );
     assert!((ratio - 1.0).abs() < 0.01, "ratio {ratio}");
     assert!((ll_start / ll_true - 1.0).abs() > 0.05);
+}
+
+#[test]
+fn minibatch_fit_is_seeded_and_improves_on_the_start() {
+    let (n, m) = (4, 2);
+    let truth = random_model(&mut rng(11), n, m);
+    let train = sample(&truth, 120, 15, 1);
+    let test = sample(&truth, 60, 15, 2);
+    let mut m0 = DMatrix::zeros(n + m, n + m);
+    for i in 0..m {
+        m0[(i, i)] = 1.0;
+    }
+    let start = LqrModel::new(truth.dynamics().clone(), m0, DMatrix::identity(n, n)).unwrap();
+    let spec = FitSpec::new(start.clone(), Mask::full(n + m), Mask::full(n)).unwrap();
+    let params = FitParams {
+        iterations: 300,
+        batch_size: 30,
+        seed: 9,
+        ..FitParams::default()
+    }
+    .validate()
+    .unwrap();
+    let a = params.fit(&spec, &train).unwrap();
+    let b = params.fit(&spec, &train).unwrap();
+    assert_eq!(a, b);
+    let ll_true = log_likelihood_many(&truth, &test).unwrap();
+    let ll_fit = log_likelihood_many(&a.model, &test).unwrap();
+    let ll_start = log_likelihood_many(&start, &test).unwrap();
+    eprintln!("minibatch: true {ll_true:.3}, fitted {ll_fit:.3}, start {ll_start:.3}");
+    assert!((ll_fit / ll_true - 1.0).abs() < 0.5 * (ll_start / ll_true - 1.0).abs());
 }
