@@ -260,6 +260,51 @@ impl<E: InferenceEngine> InferenceEngine for Guarded<'_, E> {
     }
 }
 
+/// Mean counts of some features per example — demonstrated (`engine = None`) or expected by
+/// `engine` under `theta` — and how many examples the engine gave no expectation for (failed)
+/// or gave one without converging. The gradient of each feature is `demonstrated - expected`,
+/// so an engine that under-counts a kind of move pushes its cost down.
+#[derive(Debug, Clone, Serialize)]
+pub struct MeanCounts {
+    pub source: String,
+    pub means: Vec<f64>,
+    pub failed: usize,
+    pub unconverged: usize,
+}
+
+#[allow(clippy::cast_precision_loss, reason = "counts of examples")]
+pub fn mean_counts<E: InferenceEngine, I: TestCase>(
+    source: &str,
+    engine: Option<&E>,
+    items: &[&I],
+    theta: &[f64],
+    features: &[usize],
+) -> MeanCounts {
+    let rows: Vec<Option<(Vec<f64>, bool)>> = items
+        .par_iter()
+        .map(|item| {
+            let (f, converged) = match engine {
+                None => (item.example().feature_counts().to_vec(), true),
+                Some(e) => {
+                    let out = e.infer(item.example().graph(), theta).ok()?;
+                    (out.expected_features?, out.converged)
+                }
+            };
+            Some((features.iter().map(|&k| f[k]).collect(), converged))
+        })
+        .collect();
+    let ok: Vec<&(Vec<f64>, bool)> = rows.iter().flatten().collect();
+    let n = ok.len() as f64; // no estimate at all: NaN means (null in JSON)
+    MeanCounts {
+        source: source.to_string(),
+        means: (0..features.len())
+            .map(|k| ok.iter().map(|r| r.0[k]).sum::<f64>() / n)
+            .collect(),
+        failed: rows.len() - ok.len(),
+        unconverged: ok.iter().filter(|r| !r.1).count(),
+    }
+}
+
 /// A progress bar over the mini-batches of one method's training.
 struct Bar<'a>(&'a ProgressBar);
 

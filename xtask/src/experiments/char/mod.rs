@@ -264,8 +264,7 @@ fn most_likely(item: &Item, theta: &[f64], plan: &Plan) -> Option<Vec<u8>> {
 }
 
 /// Mean edge draws and pen lifts per drawing: demonstrated (`engine = None`) or expected by
-/// `engine` under the starting weights. The gradient of each feature is `demo - expected`, so
-/// an engine that under-counts moves pushes the weights down.
+/// `engine` under the starting weights (see [`comparison::mean_counts`]).
 #[derive(Debug, Clone, Serialize)]
 struct MoveCounts {
     source: &'static str,
@@ -275,31 +274,18 @@ struct MoveCounts {
     failed: usize,
 }
 
-#[allow(clippy::cast_precision_loss, reason = "counts of drawings")]
 fn move_counts<E: InferenceEngine>(
     source: &'static str,
     engine: Option<&E>,
     items: &[&Item],
 ) -> MoveCounts {
     use domains_char::features::{DRAW, LIFT};
-    let theta = theta0();
-    let rows: Vec<Option<(f64, f64)>> = items
-        .par_iter()
-        .map(|item| {
-            let f: Vec<f64> = match engine {
-                None => item.example.feature_counts().to_vec(),
-                Some(e) => e.infer(item.process(), &theta).ok()?.expected_features?,
-            };
-            Some((f[DRAW + 8], f[LIFT + 8]))
-        })
-        .collect();
-    let ok: Vec<(f64, f64)> = rows.iter().flatten().copied().collect();
-    let n = ok.len().max(1) as f64;
+    let c = comparison::mean_counts(source, engine, items, &theta0(), &[DRAW + 8, LIFT + 8]);
     MoveCounts {
         source,
-        draws: ok.iter().map(|r| r.0).sum::<f64>() / n,
-        lifts: ok.iter().map(|r| r.1).sum::<f64>() / n,
-        failed: rows.len() - ok.len(),
+        draws: c.means[0],
+        lifts: c.means[1],
+        failed: c.failed,
     }
 }
 

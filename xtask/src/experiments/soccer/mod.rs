@@ -12,7 +12,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context as _, Result, anyhow};
-use domains_soccer::{ActionKind, NUM_FEATURES, PitchPoint, SoccerProcess, feature_name};
+use domains_soccer::{ActionKind, NUM_FEATURES, PitchPoint, SoccerProcess, feature_name, features};
 use ioc_core::{Example, StateSpace, TransitionFeatures};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -68,6 +68,8 @@ struct Plan {
     convergence_cap_seconds: f64,
     /// Test possessions drawn on the pitch figure.
     figure_possessions: usize,
+    /// Training possessions on which the engines' expected action counts are compared.
+    probe: usize,
 }
 
 impl Plan {
@@ -85,6 +87,7 @@ impl Plan {
                 trace_cap_seconds: 0.5,
                 convergence_cap_seconds: 0.5,
                 figure_possessions: 3,
+                probe: 8,
             }
         } else {
             Self {
@@ -99,6 +102,7 @@ impl Plan {
                 trace_cap_seconds: 20.0,
                 convergence_cap_seconds: 5.0,
                 figure_possessions: 4,
+                probe: 32,
             }
         }
     }
@@ -399,6 +403,49 @@ impl Experiment for Soccer {
             (after.trace_item, after.traces, after.conv, after.finals);
         let interp = interpret(&model, &theta);
 
+        // What each engine's gradient sees at SoftStar's learned weights: expected ball
+        // actions, shots and ends per possession, against the demonstrations and a SoftStar
+        // with 20 times the training budget.
+        let spinner = ctx.spinner("expected action counts at the learned weights");
+        let probe = sample(train_items.clone(), Some(plan.probe), SEED ^ 0x5eed);
+        let counted = [
+            features::SHARED + features::GEOMETRIC - 1,
+            features::index_in_group(ActionKind::Shot, features::GEOMETRIC - 1)
+                .expect("the shot group has a constant"),
+            features::END,
+        ];
+        let wide = softstar(
+            Some(20 * plan.softstar_max_pops),
+            10.0 * plan.train_cap_seconds,
+            true,
+        )?;
+        let counts = vec![
+            comparison::mean_counts(
+                "demonstrations",
+                None::<&softstar::SoftStar>,
+                &probe,
+                &theta,
+                &counted,
+            ),
+            comparison::mean_counts(Method::SoftStar.key(), Some(&ss), &probe, &theta, &counted),
+            comparison::mean_counts("softstar_20x_budget", Some(&wide), &probe, &theta, &counted),
+            comparison::mean_counts(
+                Method::HeuristicSampling.key(),
+                Some(&hvi),
+                &probe,
+                &theta,
+                &counted,
+            ),
+            comparison::mean_counts(
+                Method::ApproxMaxEnt.key(),
+                Some(&amax),
+                &probe,
+                &theta,
+                &counted,
+            ),
+        ];
+        spinner.finish_and_clear();
+
         // The pitch figure: the first test possessions (in test order) with at least 3 actions.
         let spinner = ctx.spinner("most likely possessions");
         let chosen: Vec<&Item> = test
@@ -505,6 +552,7 @@ impl Experiment for Soccer {
             "softstar_max_test_convergence_seconds": conv.max_seconds,
             "softstar_test_convergence": conv,
             "weights": weights,
+            "expected_counts_at_learned_weights": { "features": ["ball actions", "shots", "ends"], "rows": counts },
             "interpretation": interp,
             "predictions": { "possessions": chosen.len(), "found": predicted.iter().filter(|p| p.is_some()).count() },
             "seconds": started.elapsed().as_secs_f64(),
@@ -522,6 +570,7 @@ impl Experiment for Soccer {
             trace_item,
             conv: &conv,
             interp: &interp,
+            counts: &counts,
             baseline_cap,
             at_theta0: at_theta0.mean_log_loss,
             figures: &figures,
@@ -589,6 +638,7 @@ struct MarkdownInput<'a> {
     trace_item: &'a Item,
     conv: &'a Convergence,
     interp: &'a Interpretation,
+    counts: &'a [comparison::MeanCounts],
     baseline_cap: f64,
     at_theta0: f64,
     figures: &'a [std::path::PathBuf],
@@ -761,6 +811,38 @@ fn markdown(m: &MarkdownInput<'_>) -> String {
                 "-".into()
             },
             tr.converged
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nWhy the methods differ: mean ball actions, shots and ends per possession at SoftStar's learned weights, demonstrated and as each engine expects them within its training budget (and a SoftStar with 20 times that budget). The gradient of each count is `demonstrated - expected`: an engine that under-counts actions keeps pushing their costs down, towards weights where `Z` cannot be certified finite, and the guard then refuses the step.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| source | ball actions | shots | ends | no estimate | unconverged |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|");
+    for c in m.counts {
+        let name = match c.source.as_str() {
+            "demonstrations" => "demonstrations",
+            "softstar_20x_budget" => "SoftStar, 20x budget",
+            other => comparison::label_of(other),
+        };
+        let f = |v: f64, digits: usize| {
+            if v.is_nan() {
+                "-".to_owned()
+            } else {
+                format!("{v:.digits$}")
+            }
+        };
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} | {} | {} |",
+            f(c.means[0], 2),
+            f(c.means[1], 3),
+            f(c.means[2], 3),
+            c.failed,
+            c.unconverged
         );
     }
     let _ = writeln!(s, "\nWhat the learned (SoftStar) weights say:\n");
