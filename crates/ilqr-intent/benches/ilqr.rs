@@ -3,6 +3,10 @@
 //! - `posterior/100_steps_100_hypotheses`: the eq. 6.7 posterior of one 100-step partial
 //!   hand trajectory over 100 (goal, intention, duration) candidates (3 intentions, durations
 //!   inferred from distance, so most candidates have their own duration). Target < 1 ms.
+//! - `posterior/precompute_3_intentions_400_steps`: `Predictor::new` alone, the per-intention
+//!   tables (quadratic pass, feed-forward maps, prefix sums) for 3 hand intentions to 400
+//!   steps (parallel over intentions on the rayon pool), to set next to the thesis's 1.05 s
+//!   precomputation.
 //! - `fit/100_demos_100_steps`: fitting one hand intention model on 100 demonstrations of
 //!   100 steps with the default parameters (500 full-batch iterations). Target < 5 s.
 
@@ -38,7 +42,7 @@ fn demos(model: &LqrModel, count: usize, horizon: usize, seed: u64) -> Vec<Demon
             let goal = hand::goal([r(), r(), r()]);
             let start = hand::state([r(), r(), r()], [0.0; 3], [0.0; 3]);
             let policy = Policy::new(model, horizon, &goal).expect("policy");
-            policy.sample(&start, &goal, &mut rng).expect("sample")
+            policy.sample(&start, &mut rng).expect("sample")
         })
         .collect()
 }
@@ -51,18 +55,14 @@ fn bench_posterior(c: &mut Criterion) {
         demo.actions().columns(0, 100).into_owned(),
     )
     .expect("observation");
-    let predictor = Predictor::new(
-        models
-            .into_iter()
-            .map(|model| IntentionModel {
-                model,
-                avg_step_distance: 0.01,
-            })
-            .collect(),
-        400,
-        vec![0, 1, 2],
-    )
-    .expect("predictor");
+    let intentions: Vec<IntentionModel> = models
+        .into_iter()
+        .map(|model| IntentionModel {
+            model,
+            avg_step_distance: 0.01,
+        })
+        .collect();
+    let predictor = Predictor::new(intentions.clone(), 400, vec![0, 1, 2]).expect("predictor");
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let candidates: Vec<Candidate> = (0..100)
         .map(|i| Candidate {
@@ -94,6 +94,11 @@ fn bench_posterior(c: &mut Criterion) {
                     .posterior(&obs, &candidates, &FlatPrior, &[])
                     .expect("posterior"),
             )
+        });
+    });
+    group.bench_function("precompute_3_intentions_400_steps", |b| {
+        b.iter(|| {
+            black_box(Predictor::new(intentions.clone(), 400, vec![0, 1, 2]).expect("predictor"))
         });
     });
     group.finish();

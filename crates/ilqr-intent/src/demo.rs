@@ -86,10 +86,17 @@ impl Demonstration {
 
 /// Mean Euclidean distance covered per step over `dims` of the state (`avgdist` of the
 /// duration inference `T = t + dist(s_t, s_G) / avgdist`). O(total steps * |dims|).
+/// [`Error::Empty`] for no demonstrations or no dimensions, [`Error::Index`] for a dimension
+/// out of range.
 pub fn average_step_distance(demos: &[Demonstration], dims: &[usize]) -> Result<f64> {
     if demos.is_empty() {
         return Err(Error::Empty {
             what: "demonstrations".into(),
+        });
+    }
+    if dims.is_empty() {
+        return Err(Error::Empty {
+            what: "distance dimensions".into(),
         });
     }
     let (mut total, mut steps) = (0.0, 0usize);

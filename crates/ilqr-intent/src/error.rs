@@ -45,8 +45,8 @@ pub enum Error {
     NotPositiveDefinite {
         /// Which matrix (e.g. "M action block", "`C_aa` at 3 steps to go").
         what: String,
-        /// `""` for definite, `"semi-"` for semi-definite.
-        kind: &'static str,
+        /// Whether definiteness or semi-definiteness was required.
+        kind: Definiteness,
         /// The offending eigenvalue (or NaN when the Cholesky factorisation failed).
         min_eigenvalue: f64,
     },
@@ -82,6 +82,13 @@ pub enum Error {
         /// The number of valid indices.
         len: usize,
     },
+    /// Objects that must belong together do not: intention models with different dynamics
+    /// in one predictor, or a precomputed pass used with another model than its own.
+    #[error("mismatch: {what}")]
+    Mismatch {
+        /// What does not match what.
+        what: String,
+    },
     /// Every hypothesis has zero prior probability or zero likelihood.
     #[error("posterior is undefined: every hypothesis has zero probability")]
     ZeroPosterior,
@@ -91,6 +98,25 @@ pub enum Error {
         /// What became non-finite.
         what: String,
     },
+}
+
+/// Which kind of positivity a matrix was required to have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Definiteness {
+    /// Positive definite (all eigenvalues `> 0`, Cholesky succeeds).
+    Definite,
+    /// Positive semi-definite (all eigenvalues `>= 0` up to a relative tolerance).
+    SemiDefinite,
+}
+
+impl std::fmt::Display for Definiteness {
+    /// The prefix in "positive {kind}definite": empty or `"semi-"`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Definite => Ok(()),
+            Self::SemiDefinite => f.write_str("semi-"),
+        }
+    }
 }
 
 /// Result alias of ilqr-intent.

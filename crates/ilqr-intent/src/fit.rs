@@ -51,10 +51,22 @@ impl FitSpec {
         })
     }
 
-    /// The starting model.
+    /// The starting model. O(1).
     #[must_use]
     pub fn initial(&self) -> &LqrModel {
         &self.initial
+    }
+
+    /// The mask of trained entries of `M`. O(1).
+    #[must_use]
+    pub fn mask_m(&self) -> &Mask {
+        &self.mask_m
+    }
+
+    /// The mask of trained entries of `M_f`. O(1).
+    #[must_use]
+    pub fn mask_f(&self) -> &Mask {
+        &self.mask_f
     }
 }
 
@@ -78,6 +90,18 @@ pub struct FitParams {
     pub min_action_eigenvalue: f64,
     /// Seed of the minibatch shuffling (`ChaCha8`). Default 0.
     pub seed: u64,
+    /// Prediction horizon up to which every iterate's `C_aa` is checked positive definite
+    /// (an iterate failing it is backed off like any other that leaves the domain). `None`
+    /// (the default) means the longest demonstration; a value below it is raised to it.
+    ///
+    /// `M` itself is not kept positive semi-definite (only `M_aa >= floor` and `M_f >= 0`
+    /// are projected), so `D_k` may become indefinite and `C_aa` fail at a horizon longer than
+    /// the one checked: a [`crate::Predictor`] whose `max_horizon` exceeds this may then fail
+    /// with [`Error::NotPositiveDefinite`] ("`C_aa` at k steps to go"). Set it to the
+    /// predictor's `max_horizon`; each iteration's quadratic pass then runs that far
+    /// (`O(check_horizon (m+n)^3)`).
+    #[serde(default)]
+    pub check_horizon: Option<usize>,
 }
 
 impl Default for FitParams {
@@ -90,6 +114,7 @@ impl Default for FitParams {
             batch_size: 0,
             min_action_eigenvalue: 1e-4,
             seed: 0,
+            check_horizon: None,
         }
     }
 }
@@ -100,7 +125,7 @@ pub struct ValidFitParams(FitParams);
 
 impl FitParams {
     /// Checks ranges: positive finite rate and eigenvalue floor, momentum in `[0, 1)`,
-    /// `l1 >= 0`, at least one iteration.
+    /// `l1 >= 0`, at least one iteration, a check horizon (if given) of at least 1.
     pub fn validate(self) -> Result<ValidFitParams> {
         let bad = |name, reason: &str| {
             Err(Error::InvalidParameter {
@@ -123,6 +148,9 @@ impl FitParams {
         if !(self.min_action_eigenvalue.is_finite() && self.min_action_eigenvalue > 0.0) {
             return bad("min_action_eigenvalue", "must be positive and finite");
         }
+        if self.check_horizon == Some(0) {
+            return bad("check_horizon", "must be at least 1");
+        }
         Ok(ValidFitParams(self))
     }
 }
@@ -139,6 +167,9 @@ pub struct FittedModel {
     /// The regularised objective (negative log-likelihood per step + L1) at each iteration's
     /// look-ahead point (on the minibatch when batching).
     pub trace: Vec<f64>,
+    /// Iterations whose look-ahead point left the domain (some `C_aa` up to the check
+    /// horizon not positive definite) and was backed off towards the last good point.
+    pub backoffs: usize,
 }
 
 /// Parameter vector <-> matrices.
@@ -154,7 +185,20 @@ struct Layout<'a> {
     floor: f64,
 }
 
-impl Layout<'_> {
+impl<'a> Layout<'a> {
+    fn new(spec: &'a FitSpec, demos: &[Demonstration], floor: f64) -> Self {
+        let entries_m = spec.mask_m.upper_entries();
+        let entries_f = spec.mask_f.upper_entries();
+        let scale = feature_scales(&entries_m, &entries_f, demos);
+        Self {
+            spec,
+            entries_m,
+            entries_f,
+            scale,
+            floor,
+        }
+    }
+
     fn pack(&self, m: &DMatrix<f64>, mf: &DMatrix<f64>) -> Vec<f64> {
         self.entries_m
             .iter()
@@ -210,8 +254,11 @@ impl Layout<'_> {
         LqrModel::new(self.spec.initial.dynamics().clone(), m, mf)
     }
 
-    /// Gradient of the negative log-likelihood per step in parameter coordinates.
-    fn descent_direction(&self, gm: &DMatrix<f64>, gf: &DMatrix<f64>, scale: f64) -> Vec<f64> {
+    /// Gradient of the smooth part of the objective (negative log-likelihood per step, no
+    /// L1) with respect to the packed parameters `theta`, from the log-likelihood gradient
+    /// times `scale`: an off-diagonal entry counts twice (`M_ij = M_ji`), and
+    /// `theta = M_ij * rms` divides by the feature's RMS.
+    fn objective_gradient(&self, gm: &DMatrix<f64>, gf: &DMatrix<f64>, scale: f64) -> Vec<f64> {
         let sym = |g: &DMatrix<f64>, i: usize, j: usize| {
             if i == j { g[(i, i)] } else { 2.0 * g[(i, j)] }
         };
@@ -276,15 +323,19 @@ fn clip_psd(m: &mut DMatrix<f64>) {
     symmetrize(m);
 }
 
-/// Objective and descent direction at `theta` on the demonstrations summarised by `stats`.
+/// Objective (negative log-likelihood per step plus `l1 ||theta||_1`), total log-likelihood
+/// and the gradient of the smooth part at `theta` on the demonstrations summarised by `stats`;
+/// the quadratic pass runs to `max(pass_horizon, stats.horizon())`, so that `C_aa` is checked
+/// that far.
 fn evaluate(
     layout: &Layout<'_>,
     theta: &[f64],
     stats: &DemoStats,
     l1: f64,
+    pass_horizon: usize,
 ) -> Result<(f64, f64, Vec<f64>)> {
     let model = layout.model(theta)?;
-    let quad = QuadraticPass::new(&model, stats.horizon())?;
+    let quad = QuadraticPass::new(&model, pass_horizon.max(stats.horizon()))?;
     let g = gradient_with_stats(&model, &quad, stats)?;
     let scale = 1.0 / g.steps as f64;
     let penalty: f64 = theta.iter().map(|x| x.abs()).sum::<f64>() * l1;
@@ -292,7 +343,7 @@ fn evaluate(
     Ok((
         objective,
         g.log_likelihood,
-        layout.descent_direction(&g.m, &g.m_f, scale),
+        layout.objective_gradient(&g.m, &g.m_f, scale),
     ))
 }
 
@@ -310,26 +361,19 @@ impl ValidFitParams {
     pub fn fit(&self, spec: &FitSpec, demos: &[Demonstration]) -> Result<FittedModel> {
         let p = &self.0;
         let all = DemoStats::new(spec.initial(), demos)?;
-        let entries_m = spec.mask_m.upper_entries();
-        let entries_f = spec.mask_f.upper_entries();
-        let scale = feature_scales(&entries_m, &entries_f, demos);
-        let layout = Layout {
-            spec,
-            entries_m,
-            entries_f,
-            scale,
-            floor: p.min_action_eigenvalue,
-        };
+        let layout = Layout::new(spec, demos, p.min_action_eigenvalue);
+        let pass_horizon = p.check_horizon.unwrap_or(0).max(all.horizon());
+        let mut backoffs = 0;
         let mut project = |x: &mut [f64]| layout.project(x);
         let mut theta = layout.pack(spec.initial.m(), spec.initial.m_f());
         project(&mut theta);
-        let mut opt = AcceleratedAdagrad::new(&theta, p.learning_rate, p.momentum, p.l1);
+        let mut opt = AcceleratedAdagrad::new(&theta, p.learning_rate, p.momentum, p.l1)?;
         let mut good = theta.clone();
         let full = p.batch_size == 0 || p.batch_size >= demos.len();
         let mut order: Vec<usize> = (0..demos.len()).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
         let mut cursor = demos.len();
-        let mut batch: Vec<Demonstration> = Vec::new();
+        let mut batch: Vec<&Demonstration> = Vec::with_capacity(p.batch_size);
         let mut batch_stats: Option<DemoStats> = None;
         let mut best: Option<(f64, f64, Vec<f64>)> = None;
         let mut trace = Vec::with_capacity(p.iterations);
@@ -345,20 +389,21 @@ impl ValidFitParams {
                 batch.extend(
                     order[cursor..cursor + p.batch_size]
                         .iter()
-                        .map(|&i| demos[i].clone()),
+                        .map(|&i| &demos[i]),
                 );
                 cursor += p.batch_size;
-                batch_stats.insert(DemoStats::new(spec.initial(), &batch)?)
+                batch_stats.insert(DemoStats::from_refs(spec.initial(), &batch)?)
             };
-            let mut y = opt.look_ahead(&theta, &mut project);
-            let mut evaluated = evaluate(&layout, &y, set, p.l1);
+            let mut y = opt.look_ahead(&theta, &mut project)?;
+            let mut evaluated = evaluate(&layout, &y, set, p.l1, pass_horizon);
             if evaluated.is_err() {
+                backoffs += 1;
                 // The point left the domain (some C_aa not positive definite): drop the
                 // momentum and back off towards the last point that evaluated.
-                opt.reset_momentum(&theta);
+                opt.reset_momentum(&theta)?;
                 y.clone_from(&theta);
                 for _ in 0..40 {
-                    evaluated = evaluate(&layout, &y, set, p.l1);
+                    evaluated = evaluate(&layout, &y, set, p.l1, pass_horizon);
                     if evaluated.is_ok() {
                         break;
                     }
@@ -367,7 +412,7 @@ impl ValidFitParams {
                     }
                 }
                 theta.clone_from(&y);
-                opt.reset_momentum(&theta);
+                opt.reset_momentum(&theta)?;
             }
             let (objective, ll, dir) = evaluated?;
             good.clone_from(&y);
@@ -378,15 +423,15 @@ impl ValidFitParams {
             if full && best.as_ref().is_none_or(|b| objective < b.0) {
                 best = Some((objective, ll, y.clone()));
             }
-            opt.step(&mut theta, &y, &dir, &mut project);
+            opt.step(&mut theta, &y, &dir, &mut project)?;
             if rose {
-                opt.reset_momentum(&theta);
+                opt.reset_momentum(&theta)?;
             }
         }
         let (log_likelihood, theta) = if let Some((_, ll, y)) = best {
             (ll, y)
         } else {
-            let (_, ll, _) = evaluate(&layout, &theta, &all, p.l1)?;
+            let (_, ll, _) = evaluate(&layout, &theta, &all, p.l1, pass_horizon)?;
             (ll, theta)
         };
         Ok(FittedModel {
@@ -394,13 +439,167 @@ impl ValidFitParams {
             log_likelihood,
             steps: all.steps(),
             trace,
+            backoffs,
         })
     }
 
-    /// Fits independent intention models in parallel (rayon), one per `(spec, demos)` job.
+    /// Fits independent intention models in parallel (rayon), one per `(spec, demos)` job;
+    /// the results are in job order and equal to sequential [`Self::fit`] calls (each fit is
+    /// deterministic). Total work is the sum of the fits' (see [`Self::fit`]), spread over
+    /// the rayon pool's threads; memory is one fit's working set per running job.
     pub fn fit_many(&self, jobs: &[(FitSpec, Vec<Demonstration>)]) -> Result<Vec<FittedModel>> {
         jobs.par_iter()
             .map(|(spec, demos)| self.fit(spec, demos))
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The fit objective's gradient in packed coordinates, the L1 penalty and the projection.
+    #![allow(clippy::unwrap_used, reason = "tests")]
+
+    use nalgebra::{DMatrix, DVector};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{DemoStats, FitParams, FitSpec, Layout, evaluate};
+    use crate::demo::Demonstration;
+    use crate::model::{Dynamics, LqrModel, Mask, min_eigenvalue};
+
+    fn matrix(rng: &mut ChaCha8Rng, r: usize, c: usize, scale: f64) -> DMatrix<f64> {
+        DMatrix::from_fn(r, c, |_, _| scale * (rng.random::<f64>() * 2.0 - 1.0))
+    }
+
+    /// n = 3, m = 2; `M` with non-zero fixed entries outside a non-principal mask, `M_f`
+    /// positive definite on the free principal block {0, 2} and fixed elsewhere.
+    fn setup() -> (FitSpec, Vec<Demonstration>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let (n, na) = (3, 2);
+        let a = DMatrix::identity(n, n) + matrix(&mut rng, n, n, 0.2);
+        let b = matrix(&mut rng, n, na, 0.7);
+        let q = matrix(&mut rng, n, n, 0.2);
+        let dynm = Dynamics::new(a, b, &q * q.transpose()).unwrap();
+        let r = matrix(&mut rng, n + na, n + na, 1.0);
+        let mut m = &r * r.transpose() * 0.3;
+        for i in 0..na {
+            m[(i, i)] += 0.8;
+        }
+        let mut mf = DMatrix::zeros(n, n);
+        mf[(0, 0)] = 1.5;
+        mf[(2, 2)] = 0.9;
+        mf[(0, 2)] = 0.3;
+        mf[(2, 0)] = 0.3;
+        mf[(1, 1)] = 0.7;
+        let model = LqrModel::new(dynm, m, mf).unwrap();
+        // Free: every (i, j) with (i + j) % 3 != 1, so diagonal and some off-diagonal
+        // entries are trained, others fixed at non-zero values.
+        let mask_m = Mask::from_fn(n + na, |i, j| (i + j) % 3 != 1);
+        let mask_f = Mask::principal(n, &[0, 2]).unwrap();
+        let demos = (0..4)
+            .map(|i| {
+                let horizon = 3 + 2 * i;
+                Demonstration::new(
+                    matrix(&mut rng, n, horizon + 1, 1.5),
+                    matrix(&mut rng, na, horizon, 1.0),
+                    DVector::from_fn(n, |_, _| rng.random::<f64>() - 0.5),
+                )
+                .unwrap()
+            })
+            .collect();
+        (FitSpec::new(model, mask_m, mask_f).unwrap(), demos)
+    }
+
+    #[test]
+    fn objective_gradient_matches_finite_differences_in_packed_coordinates() {
+        let (spec, demos) = setup();
+        let layout = Layout::new(&spec, &demos, 1e-4);
+        // The scales are not all 1, so the test exercises the RMS scaling.
+        assert!(layout.scale.iter().any(|s| (s - 1.0).abs() > 0.1));
+        assert!(layout.entries_m.iter().any(|&(i, j)| i != j));
+        let stats = DemoStats::new(spec.initial(), &demos).unwrap();
+        let theta = layout.pack(spec.initial().m(), spec.initial().m_f());
+        let (objective, _, grad) = evaluate(&layout, &theta, &stats, 0.0, 0).unwrap();
+        let f = |i: usize, h: f64| {
+            let mut x = theta.clone();
+            x[i] += h;
+            evaluate(&layout, &x, &stats, 0.0, 0).unwrap().0
+        };
+        assert_eq!(grad.len(), theta.len());
+        for i in 0..theta.len() {
+            let h = 1e-4 * (1.0 + theta[i].abs());
+            let d1 = (f(i, h) - f(i, -h)) / (2.0 * h);
+            let d2 = (f(i, h / 2.0) - f(i, -h / 2.0)) / h;
+            let fd = (4.0 * d2 - d1) / 3.0;
+            let err = (fd - grad[i]).abs() / fd.abs().max(grad[i].abs()).max(1e-6);
+            assert!(err < 1e-6, "theta[{i}]: analytic {} vs fd {fd}", grad[i]);
+        }
+        assert!(objective.is_finite());
+    }
+
+    #[test]
+    fn objective_includes_the_l1_penalty_and_the_first_trace_entry_is_it() {
+        let (spec, demos) = setup();
+        let layout = Layout::new(&spec, &demos, 1e-4);
+        let stats = DemoStats::new(spec.initial(), &demos).unwrap();
+        let mut theta = layout.pack(spec.initial().m(), spec.initial().m_f());
+        layout.project(&mut theta);
+        let (plain, ll0, g0) = evaluate(&layout, &theta, &stats, 0.0, 0).unwrap();
+        let l1 = 0.3;
+        let (pen, ll1, g1) = evaluate(&layout, &theta, &stats, l1, 0).unwrap();
+        let norm: f64 = theta.iter().map(|x| x.abs()).sum();
+        assert!((pen - plain - l1 * norm).abs() < 1e-12 * (1.0 + pen.abs()));
+        assert_eq!((ll0, &g0), (ll1, &g1));
+        let fitted = FitParams {
+            l1,
+            iterations: 3,
+            ..FitParams::default()
+        }
+        .validate()
+        .unwrap()
+        .fit(&spec, &demos)
+        .unwrap();
+        assert!((fitted.trace[0] - pen).abs() < 1e-12 * (1.0 + pen.abs()));
+    }
+
+    #[test]
+    fn projection_lifts_the_action_block_to_the_floor_and_keeps_m_f_psd() {
+        let (spec, demos) = setup();
+        let floor = 0.05;
+        let layout = Layout::new(&spec, &demos, floor);
+        let mut m = spec.initial().m().clone();
+        m[(0, 0)] = -1.0; // M_aa indefinite
+        let mut mf = spec.initial().m_f().clone();
+        mf[(0, 2)] = 3.0; // the free block {0, 2} indefinite
+        mf[(2, 0)] = 3.0;
+        let mut theta = layout.pack(&m, &mf);
+        layout.project(&mut theta);
+        let (pm, pf) = layout.unpack(&theta);
+        let maa = pm.view((0, 0), (2, 2)).into_owned();
+        let lo = min_eigenvalue(&maa);
+        assert!((lo - floor).abs() < 1e-9, "min eigenvalue of M_aa {lo}");
+        assert!(min_eigenvalue(&pf) > -1e-12);
+        // Fixed entries are untouched; the off-diagonal of M_aa only moves if free.
+        for i in 0..5 {
+            for j in 0..5 {
+                if !spec.mask_m().is_free(i, j) {
+                    assert!((pm[(i, j)] - spec.initial().m()[(i, j)]).abs() < 1e-15);
+                } else if i != j {
+                    assert!((pm[(i, j)] - m[(i, j)]).abs() < 1e-12);
+                }
+            }
+        }
+        for i in 0..3 {
+            for j in 0..3 {
+                if !spec.mask_f().is_free(i, j) {
+                    assert!((pf[(i, j)] - spec.initial().m_f()[(i, j)]).abs() < 1e-15);
+                }
+            }
+        }
+        // A feasible point is left alone.
+        let mut ok = layout.pack(spec.initial().m(), spec.initial().m_f());
+        let before = ok.clone();
+        layout.project(&mut ok);
+        assert_eq!(ok, before);
     }
 }

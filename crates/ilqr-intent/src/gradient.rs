@@ -23,15 +23,13 @@
 //! One iteration of the fit therefore costs O(T (m+n)^3) whatever the number of
 //! demonstrations; the statistics cost O(total steps (2n+m)^2) once.
 
-use std::f64::consts::PI;
-
 use nalgebra::{DMatrix, DVector};
 
 use crate::demo::Demonstration;
 use crate::error::Result;
 use crate::likelihood::{check_demos, finite};
 use crate::model::LqrModel;
-use crate::recursion::QuadraticPass;
+use crate::recursion::{QuadraticPass, half_log_2pi};
 
 /// Log-likelihood and its gradient for a set of demonstrations.
 ///
@@ -82,7 +80,22 @@ impl DemoStats {
     /// Statistics of `demos` (checked against `model`, whose dynamics define `y`). Sums run
     /// in input order. O(total steps (2n+m)^2).
     pub(crate) fn new(model: &LqrModel, demos: &[Demonstration]) -> Result<Self> {
-        let horizon = check_demos(model, demos)?;
+        check_demos(model, demos)?;
+        Self::from_refs(model, &demos.iter().collect::<Vec<_>>())
+    }
+
+    /// [`Self::new`] on borrowed demonstrations (a minibatch, without cloning them).
+    pub(crate) fn from_refs(model: &LqrModel, demos: &[&Demonstration]) -> Result<Self> {
+        if demos.is_empty() {
+            return Err(crate::error::Error::Empty {
+                what: "demonstrations".into(),
+            });
+        }
+        let mut horizon = 0;
+        for (i, d) in demos.iter().enumerate() {
+            d.check_against(model, i)?;
+            horizon = horizon.max(d.horizon());
+        }
         let (n, na) = (model.state_dim(), model.action_dim());
         let (a, b) = (model.dynamics().a(), model.dynamics().b());
         let dz = 2 * n + na;
@@ -160,30 +173,6 @@ pub fn gradient(model: &LqrModel, demos: &[Demonstration]) -> Result<Gradient> {
     gradient_with_stats(model, &quad, &stats)
 }
 
-/// The feed-forward maps `(L_k, L_k^T)` for `k = 1..=horizon` (`k_k = L_k g`):
-/// `L_k = -C_aa^{-1} B^T H_{k-1}`, `H_0 = -M_f`, `H_k = (A + B K_k)^T H_{k-1}`. O(T n^3).
-fn feed_forward_maps(
-    model: &LqrModel,
-    quad: &QuadraticPass,
-    horizon: usize,
-) -> Vec<(DMatrix<f64>, DMatrix<f64>)> {
-    let (n, na) = (model.state_dim(), model.action_dim());
-    let b = model.dynamics().b();
-    let mut h = -model.m_f();
-    let mut h_next = DMatrix::zeros(n, n);
-    let mut l = DMatrix::zeros(na, n);
-    let mut ls = Vec::with_capacity(horizon);
-    for k in 1..=horizon {
-        let st = quad.step(k);
-        l.gemm_tr(-1.0, b, &h, 0.0);
-        st.chol.solve_mut(&mut l);
-        h_next.gemm_tr(1.0, &st.closed, &h, 0.0);
-        std::mem::swap(&mut h, &mut h_next);
-        ls.push((l.clone(), l.transpose()));
-    }
-    ls
-}
-
 /// Reusable buffers of [`gradient_with_stats`].
 struct Buffers {
     s: DMatrix<f64>,
@@ -224,13 +213,12 @@ pub(crate) fn gradient_with_stats(
 ) -> Result<Gradient> {
     let (n, na) = (stats.n, stats.na);
     debug_assert_eq!((n, na), (model.state_dim(), model.action_dim()));
+    debug_assert!(quad.horizon() >= stats.horizon());
     let d = n + na;
     let dz = 2 * n + na;
     let horizon = stats.horizon();
-    let (a, b) = (model.dynamics().a(), model.dynamics().b());
-    let mut w = DMatrix::zeros(n, d);
-    w.view_mut((0, 0), (n, na)).copy_from(b);
-    w.view_mut((0, na), (n, n)).copy_from(a);
+    let b = model.dynamics().b();
+    let w = model.dynamics().stacked();
     let mut buf = Buffers {
         s: DMatrix::zeros(n, n),
         mg: DMatrix::zeros(n, n),
@@ -247,8 +235,9 @@ pub(crate) fn gradient_with_stats(
         w_t: w.transpose(),
         w,
     };
-    let ls = feed_forward_maps(model, quad, horizon);
-    let half_log_2pi = 0.5 * na as f64 * (2.0 * PI).ln();
+    let mut ls = Vec::with_capacity(horizon);
+    quad.for_each_feed_forward_map(horizon, |_, _, l| ls.push((l.clone(), l.transpose())));
+    let half_log_2pi = half_log_2pi(na);
     let mut gm = DMatrix::zeros(d, d);
     let mut ll = 0.0;
     buf.r.view_mut((0, n), (na, na)).fill_with_identity();
@@ -358,9 +347,7 @@ mod tests {
         fn new(model: &LqrModel) -> Self {
             let (n, na) = (model.state_dim(), model.action_dim());
             let d = n + na;
-            let mut w = DMatrix::zeros(n, d);
-            w.view_mut((0, 0), (n, na)).copy_from(model.dynamics().b());
-            w.view_mut((0, na), (n, n)).copy_from(model.dynamics().a());
+            let w = model.dynamics().stacked();
             Self {
                 mean: DVector::zeros(n),
                 ma: DVector::zeros(na),

@@ -15,7 +15,7 @@ pub mod recursion;
 pub mod sample;
 
 pub use demo::{Demonstration, average_step_distance};
-pub use error::{Error, Result};
+pub use error::{Definiteness, Error, Result};
 pub use fit::{FitParams, FitSpec, FittedModel, ValidFitParams};
 pub use gradient::{Gradient, gradient};
 pub use likelihood::{log_likelihood, log_likelihood_many, prefix_log_likelihood};

@@ -5,7 +5,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{Definiteness, Error, Result};
 
 /// Relative tolerance for symmetry and semi-definiteness checks.
 pub(crate) const SYMMETRY_TOLERANCE: f64 = 1e-9;
@@ -89,12 +89,12 @@ pub(crate) fn min_eigenvalue(m: &DMatrix<f64>) -> f64 {
     m.clone().symmetric_eigenvalues().min()
 }
 
-fn check_psd(what: &str, m: &DMatrix<f64>) -> Result<()> {
+pub(crate) fn check_psd(what: &str, m: &DMatrix<f64>) -> Result<()> {
     let lo = min_eigenvalue(m);
     if lo < -SYMMETRY_TOLERANCE * (1.0 + m.amax()) {
         return Err(Error::NotPositiveDefinite {
             what: what.to_owned(),
-            kind: "semi-",
+            kind: Definiteness::SemiDefinite,
             min_eigenvalue: lo,
         });
     }
@@ -183,6 +183,15 @@ impl Dynamics {
     #[must_use]
     pub fn sigma_sqrt(&self) -> &DMatrix<f64> {
         &self.sigma_sqrt
+    }
+
+    /// `[B A]` (`n x (m+n)`): `s' = [B A] x + w` for `x = [a; s]`.
+    pub(crate) fn stacked(&self) -> DMatrix<f64> {
+        let (n, na) = (self.state_dim(), self.action_dim());
+        let mut w = DMatrix::zeros(n, n + na);
+        w.view_mut((0, 0), (n, na)).copy_from(&self.b);
+        w.view_mut((0, na), (n, n)).copy_from(&self.a);
+        w
     }
 }
 
@@ -290,7 +299,7 @@ impl LqrModel {
         if maa.clone().cholesky().is_none() {
             return Err(Error::NotPositiveDefinite {
                 what: "M action block M_aa".into(),
-                kind: "",
+                kind: Definiteness::Definite,
                 min_eigenvalue: min_eigenvalue(&maa),
             });
         }
@@ -327,18 +336,22 @@ impl LqrModel {
         self.dynamics.action_dim()
     }
 
-    /// Stage cost `(1/2) x^T M x` at state `s` and action `a` (eq. 6.1 in cost form).
-    #[must_use]
-    pub fn stage_cost(&self, s: &DVector<f64>, a: &DVector<f64>) -> f64 {
+    /// Stage cost `(1/2) x^T M x` at state `s` (length `n`) and action `a` (length `m`)
+    /// (eq. 6.1 in cost form). [`Error::Shape`] on a wrong length. O((m+n)^2).
+    pub fn stage_cost(&self, s: &DVector<f64>, a: &DVector<f64>) -> Result<f64> {
+        check_len("state", s, self.state_dim())?;
+        check_len("action", a, self.action_dim())?;
         let x = stack(a, s);
-        0.5 * x.dot(&(&self.m * &x))
+        Ok(0.5 * x.dot(&(&self.m * &x)))
     }
 
-    /// Final cost `(1/2) (s - g)^T M_f (s - g)` (eq. 6.2 in cost form).
-    #[must_use]
-    pub fn final_cost(&self, s: &DVector<f64>, goal: &DVector<f64>) -> f64 {
+    /// Final cost `(1/2) (s - g)^T M_f (s - g)` (eq. 6.2 in cost form); both of length `n`.
+    /// [`Error::Shape`] on a wrong length. O(n^2).
+    pub fn final_cost(&self, s: &DVector<f64>, goal: &DVector<f64>) -> Result<f64> {
+        check_len("state", s, self.state_dim())?;
+        check_len("goal", goal, self.state_dim())?;
         let e = s - goal;
-        0.5 * e.dot(&(&self.m_f * &e))
+        Ok(0.5 * e.dot(&(&self.m_f * &e)))
     }
 }
 

@@ -5,7 +5,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::Result;
-use crate::model::{check_finite, check_len, check_shape};
+use crate::model::{check_finite, check_len, check_psd, check_shape, check_symmetric};
 use crate::recursion::{Policy, symmetrize};
 
 /// Means and covariances of `x_t = [a_t; s_t]` for `t < T` and of `s_T`.
@@ -31,7 +31,9 @@ impl Moments {
 
 impl Policy<'_> {
     /// Propagates `s_0 ~ N(start_mean, start_cov)` through the policy and the noisy dynamics:
-    /// `a = K s + k + eps`, `s' = A s + B a + w`. O(T (m+n)^2 n).
+    /// `a = K s + k + eps`, `s' = A s + B a + w`. `start_cov` must be symmetric positive
+    /// semi-definite ([`crate::Error::NotSymmetric`], [`crate::Error::NotPositiveDefinite`]).
+    /// O(T (m+n)^2 n).
     pub fn moments(&self, start_mean: &DVector<f64>, start_cov: &DMatrix<f64>) -> Result<Moments> {
         let model = self.model();
         let (n, na) = (model.state_dim(), model.action_dim());
@@ -39,20 +41,19 @@ impl Policy<'_> {
         check_shape("start covariance", start_cov, n, n)?;
         check_finite("start mean", start_mean)?;
         check_finite("start covariance", start_cov)?;
-        let (a, b) = (model.dynamics().a(), model.dynamics().b());
-        let mut w = DMatrix::zeros(n, n + na);
-        w.view_mut((0, 0), (n, na)).copy_from(b);
-        w.view_mut((0, na), (n, n)).copy_from(a);
+        check_symmetric("start covariance", start_cov)?;
+        check_psd("start covariance", start_cov)?;
+        let w = model.dynamics().stacked();
         let mut mean = start_mean.clone();
         let mut cov = start_cov.clone();
         let horizon = self.horizon();
         let mut x_mean = Vec::with_capacity(horizon);
         let mut x_cov = Vec::with_capacity(horizon);
         for t in 0..horizon {
-            let gain = self.gain(t);
-            let ma = self.mean(t, &mean);
+            let gain = self.gain(t)?;
+            let ma = self.mean(t, &mean)?;
             let c_as = gain * &cov;
-            let c_aa = self.covariance(t) + &c_as * gain.transpose();
+            let c_aa = self.covariance(t)? + &c_as * gain.transpose();
             let mut xc = DMatrix::zeros(n + na, n + na);
             xc.view_mut((0, 0), (na, na)).copy_from(&c_aa);
             xc.view_mut((0, na), (na, n)).copy_from(&c_as);

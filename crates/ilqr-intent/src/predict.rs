@@ -13,8 +13,8 @@
 //! hypothesis, for reference.
 
 use std::collections::HashMap;
-use std::f64::consts::PI;
 
+use ioc_core::numerics::log_sum_exp;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
@@ -22,7 +22,7 @@ use crate::error::{Error, Result};
 use crate::likelihood::{check_prefix, prefix_log_likelihood};
 use crate::model::{LqrModel, check_finite, check_len};
 use crate::prior::{Hypothesis, Prior, PriorContext, distance};
-use crate::recursion::QuadraticPass;
+use crate::recursion::{QuadraticPass, half_log_2pi};
 
 /// One intention's model and its mean distance covered per step (`avgdist`).
 #[derive(Debug, Clone, PartialEq)]
@@ -96,8 +96,6 @@ impl Tables {
     fn new(model: &LqrModel, horizon: usize) -> Result<Self> {
         let (n, na) = (model.state_dim(), model.action_dim());
         let quad = QuadraticPass::new(model, horizon)?;
-        let b = model.dynamics().b();
-        let mut h = -model.m_f();
         let mut t = Self {
             gain: Vec::with_capacity(horizon * na * n),
             c_aa: Vec::with_capacity(horizon * na * na),
@@ -105,22 +103,20 @@ impl Tables {
             gamma_prefix: vec![DMatrix::zeros(n, n)],
             const_prefix: vec![0.0],
         };
-        let half_log_2pi = 0.5 * na as f64 * (2.0 * PI).ln();
-        for k in 1..=horizon {
+        let half_log_2pi = half_log_2pi(na);
+        let mut gamma = DMatrix::zeros(n, n);
+        // C_aa L_k = -B^T H_{k-1} =: cl.
+        quad.for_each_feed_forward_map(horizon, |k, cl, l| {
             let st = quad.step(k);
-            // L_k = -C_aa^{-1} B^T H_{k-1}; C_aa L_k = -B^T H_{k-1}.
-            let cl = -(b.transpose() * &h);
-            let l = st.chol.solve(&cl);
-            let gamma = l.transpose() * &cl;
+            gamma.gemm_tr(1.0, l, cl, 0.0);
             push_row_major(&mut t.gain, &st.gain);
             push_row_major(&mut t.c_aa, &st.c_aa);
-            push_row_major(&mut t.cl, &cl);
-            let next = &t.gamma_prefix[k - 1] + gamma;
+            push_row_major(&mut t.cl, cl);
+            let next = &t.gamma_prefix[k - 1] + &gamma;
             t.gamma_prefix.push(next);
             t.const_prefix
                 .push(t.const_prefix[k - 1] + 0.5 * st.log_det - half_log_2pi);
-            h = st.closed.transpose() * h;
-        }
+        });
         Ok(t)
     }
 }
@@ -148,15 +144,6 @@ pub struct Posterior {
     pub probabilities: Vec<f64>,
 }
 
-/// `log sum exp` of the finite-or-`-inf` values.
-fn log_sum_exp(xs: &[f64]) -> f64 {
-    let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if hi == f64::NEG_INFINITY {
-        return hi;
-    }
-    hi + xs.iter().map(|x| (x - hi).exp()).sum::<f64>().ln()
-}
-
 /// Normalises log weights; errors if all are `-inf` or any is NaN / `+inf`.
 fn normalise(log_w: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
     if log_w.iter().any(|x| x.is_nan() || *x == f64::INFINITY) {
@@ -174,7 +161,8 @@ fn normalise(log_w: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
 }
 
 impl Posterior {
-    /// Index of the most probable hypothesis.
+    /// Index of the most probable hypothesis (the first on ties; 0 for an empty posterior).
+    /// O(|hypotheses|).
     #[must_use]
     pub fn argmax(&self) -> usize {
         let mut best = 0;
@@ -213,8 +201,14 @@ impl Posterior {
     }
 }
 
-/// The Bayesian predictor over a set of intention models sharing state and action
-/// dimensions, precomputed to a largest duration.
+/// The Bayesian predictor over a set of intention models sharing the same dynamics
+/// (`A`, `B`, `Sigma`), precomputed to a largest duration.
+///
+/// Eq. 6.7's likelihood of the observed prefix is
+/// `prod_tau pi(a_tau | s_tau, G, I, T) p(s_{tau+1} | s_tau, a_tau)`; the posterior keeps only
+/// the policy factors. The dynamics factors are common to every hypothesis, and so cancel in
+/// the normalisation, only if every intention has the same dynamics; hence
+/// [`Predictor::new`] requires them to be equal.
 #[derive(Debug, Clone)]
 pub struct Predictor {
     intentions: Vec<IntentionModel>,
@@ -224,9 +218,14 @@ pub struct Predictor {
 }
 
 impl Predictor {
-    /// Precomputes every intention to `max_horizon` steps (O(I T n^3), parallel).
+    /// Precomputes every intention to `max_horizon` steps (O(I T (m+n)^3), parallel).
     /// `distance_dims` are the state components of `dist` (positions `[0, 1, 2]` for the hand
     /// model); `avg_step_distance` must be positive and finite.
+    ///
+    /// Every intention must have exactly the dynamics of intention 0 ([`Error::Mismatch`]
+    /// otherwise; see the type's documentation), and every `C_aa` up to `max_horizon` must be
+    /// positive definite ([`Error::NotPositiveDefinite`] naming the step; a fit only checks
+    /// up to [`crate::FitParams::check_horizon`]).
     pub fn new(
         intentions: Vec<IntentionModel>,
         max_horizon: usize,
@@ -244,6 +243,14 @@ impl Predictor {
                         "intention {i} has dimensions ({}, {}), intention 0 ({n}, {na})",
                         im.model.state_dim(),
                         im.model.action_dim()
+                    ),
+                });
+            }
+            if im.model.dynamics() != first.model.dynamics() {
+                return Err(Error::Mismatch {
+                    what: format!(
+                        "intention {i} has other dynamics (A, B, Sigma) than intention 0; the \
+                         posterior omits p(s'|s,a), which cancels only for shared dynamics"
                     ),
                 });
             }
@@ -294,7 +301,8 @@ impl Predictor {
     }
 
     /// Resolves durations: explicit ones must be in `max(t, 1)..=max_horizon`; inferred ones
-    /// are `t + round(dist / avgdist)`, clamped to that range.
+    /// are `t + round(dist / avgdist)`, raised to 1 when `t = 0` and the goal is reached, and
+    /// lowered to `max_horizon` when beyond it (recorded in [`Hypothesis::clamped_from`]).
     fn resolve(&self, obs: &Observation, candidates: &[Candidate]) -> Result<Vec<Hypothesis>> {
         if candidates.is_empty() {
             return Err(Error::Empty {
@@ -332,6 +340,7 @@ impl Predictor {
                     model.state_dim(),
                 )?;
                 check_finite(&format!("goal of candidate {i}"), &c.goal)?;
+                let mut clamped_from = None;
                 let duration = match c.duration {
                     Some(d) if d < lo || d > self.max_horizon => {
                         return Err(Error::Horizon {
@@ -351,13 +360,18 @@ impl Predictor {
                         } else {
                             usize::MAX
                         };
-                        t.saturating_add(extra).clamp(lo, self.max_horizon)
+                        let inferred = t.saturating_add(extra);
+                        if inferred > self.max_horizon {
+                            clamped_from = Some(inferred);
+                        }
+                        inferred.clamp(lo, self.max_horizon)
                     }
                 };
                 Ok(Hypothesis {
                     goal: c.goal.clone(),
                     intention: c.intention,
                     duration,
+                    clamped_from,
                 })
             })
             .collect()
@@ -370,6 +384,7 @@ impl Predictor {
         prior: &dyn Prior,
         previous_intentions: &[usize],
     ) -> Result<Posterior> {
+        prior.check(obs.states.nrows())?;
         let current = obs.current_state();
         let ctx = PriorContext {
             current_state: &current,

@@ -17,6 +17,10 @@ pub struct Hypothesis {
     pub intention: usize,
     /// Total duration `T` (steps).
     pub duration: usize,
+    /// When the duration was inferred (`Candidate::duration == None`) and the inference
+    /// `t + round(dist / avgdist)` exceeded the predictor's largest duration, the unclamped
+    /// value; `duration` is then the largest duration. `None` otherwise.
+    pub clamped_from: Option<usize>,
 }
 
 /// What a prior may look at besides the hypothesis.
@@ -32,6 +36,14 @@ pub struct PriorContext<'a> {
 pub trait Prior: Sync {
     /// Log prior of `h` in context `ctx`.
     fn log_prior(&self, ctx: &PriorContext<'_>, h: &Hypothesis) -> f64;
+
+    /// Checks the prior against the state dimension `n` before use (the predictor calls it
+    /// on every posterior). The default accepts everything; [`DistancePrior`] reports a
+    /// component `>= n` as [`Error::Index`].
+    fn check(&self, state_dim: usize) -> Result<()> {
+        let _ = state_dim;
+        Ok(())
+    }
 }
 
 /// The flat prior.
@@ -70,18 +82,35 @@ impl DistancePrior {
     }
 }
 
-/// Euclidean distance over `dims` (components out of range count as zero).
+/// Euclidean distance over `dims`; NaN if a component is out of range of either vector
+/// (callers check the dimensions first, so this only guards direct misuse).
 pub(crate) fn distance(a: &DVector<f64>, b: &DVector<f64>, dims: &[usize]) -> f64 {
-    dims.iter()
-        .filter(|&&i| i < a.len() && i < b.len())
-        .map(|&i| (a[i] - b[i]).powi(2))
-        .sum::<f64>()
-        .sqrt()
+    let mut total = 0.0;
+    for &i in dims {
+        match (a.get(i), b.get(i)) {
+            (Some(x), Some(y)) => total += (x - y).powi(2),
+            _ => return f64::NAN,
+        }
+    }
+    total.sqrt()
 }
 
 impl Prior for DistancePrior {
+    /// `-alpha dist(s_t, s_G)`; NaN if a component is out of range (the predictor rejects
+    /// that beforehand through [`Prior::check`]).
     fn log_prior(&self, ctx: &PriorContext<'_>, h: &Hypothesis) -> f64 {
         -self.alpha * distance(ctx.current_state, &h.goal, &self.dims)
+    }
+
+    fn check(&self, state_dim: usize) -> Result<()> {
+        match self.dims.iter().find(|&&i| i >= state_dim) {
+            Some(&bad) => Err(Error::Index {
+                what: "distance prior component".into(),
+                index: bad,
+                len: state_dim,
+            }),
+            None => Ok(()),
+        }
     }
 }
 
@@ -175,5 +204,10 @@ pub struct ProductPrior<A, B>(pub A, pub B);
 impl<A: Prior, B: Prior> Prior for ProductPrior<A, B> {
     fn log_prior(&self, ctx: &PriorContext<'_>, h: &Hypothesis) -> f64 {
         self.0.log_prior(ctx, h) + self.1.log_prior(ctx, h)
+    }
+
+    fn check(&self, state_dim: usize) -> Result<()> {
+        self.0.check(state_dim)?;
+        self.1.check(state_dim)
     }
 }

@@ -13,7 +13,7 @@ use std::f64::consts::PI;
 
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
-use crate::error::{Error, Result};
+use crate::error::{Definiteness, Error, Result};
 use crate::model::{LqrModel, check_finite, check_len, min_eigenvalue, stack};
 
 /// One backward step at `k` steps to go.
@@ -40,8 +40,12 @@ pub(crate) struct Step {
 ///
 /// Recursion (cost form, `x = [a; s]`): `D_0 = M_f`;
 /// `C = M + [B A]^T D_{k-1} [B A]`, `K_k = -C_aa^{-1} C_as`, `D_k = C_ss + C_sa K_k`.
+///
+/// The pass keeps a copy of its model, so that using it with another model (in
+/// [`LinearPass::new`], [`Policy::with_pass`]) is reported as [`Error::Mismatch`].
 #[derive(Debug, Clone)]
 pub struct QuadraticPass {
+    pub(crate) model: LqrModel,
     pub(crate) d: Vec<DMatrix<f64>>,
     pub(crate) steps: Vec<Step>,
 }
@@ -82,7 +86,7 @@ impl QuadraticPass {
             let Some(chol) = c_aa.clone().cholesky() else {
                 return Err(Error::NotPositiveDefinite {
                     what: format!("C_aa at {k} steps to go"),
-                    kind: "",
+                    kind: Definiteness::Definite,
                     min_eigenvalue: min_eigenvalue(&c_aa),
                 });
             };
@@ -118,7 +122,11 @@ impl QuadraticPass {
                 log_det,
             });
         }
-        Ok(Self { d, steps })
+        Ok(Self {
+            model: model.clone(),
+            d,
+            steps,
+        })
     }
 
     /// The largest horizon this pass serves.
@@ -127,27 +135,80 @@ impl QuadraticPass {
         self.steps.len()
     }
 
-    /// `D_k` (value Hessian at `k` steps to go), `k <= horizon`.
+    /// The model the pass was computed for.
     #[must_use]
-    pub fn value_hessian(&self, k: usize) -> &DMatrix<f64> {
-        &self.d[k]
+    pub fn model(&self) -> &LqrModel {
+        &self.model
     }
 
-    /// Feedback gain `K_k` (`m x n`) at `k` steps to go, `1 <= k <= horizon`.
-    #[must_use]
-    pub fn gain(&self, k: usize) -> &DMatrix<f64> {
-        &self.steps[k - 1].gain
+    /// [`Error::Mismatch`] unless `model` is (exactly) the pass's model. O((m+n)^2).
+    pub(crate) fn check_model(&self, model: &LqrModel) -> Result<()> {
+        if self.model == *model {
+            Ok(())
+        } else {
+            Err(Error::Mismatch {
+                what: "the quadratic pass was computed for a different model".into(),
+            })
+        }
     }
 
-    /// Policy covariance `C_aa^{-1}` at `k` steps to go, `1 <= k <= horizon`.
+    /// `D_k` (value Hessian at `k` steps to go), `k <= horizon`; `None` beyond.
     #[must_use]
-    pub fn covariance(&self, k: usize) -> &DMatrix<f64> {
-        &self.steps[k - 1].cov
+    pub fn value_hessian(&self, k: usize) -> Option<&DMatrix<f64>> {
+        self.d.get(k)
     }
 
+    /// Feedback gain `K_k` (`m x n`) at `k` steps to go, `1 <= k <= horizon`; `None` outside.
+    #[must_use]
+    pub fn gain(&self, k: usize) -> Option<&DMatrix<f64>> {
+        self.get_step(k).map(|st| &st.gain)
+    }
+
+    /// Policy covariance `C_aa^{-1}` at `k` steps to go, `1 <= k <= horizon`; `None` outside.
+    #[must_use]
+    pub fn covariance(&self, k: usize) -> Option<&DMatrix<f64>> {
+        self.get_step(k).map(|st| &st.cov)
+    }
+
+    fn get_step(&self, k: usize) -> Option<&Step> {
+        k.checked_sub(1).and_then(|i| self.steps.get(i))
+    }
+
+    /// The step at `k` steps to go; callers guarantee `1 <= k <= horizon`.
     pub(crate) fn step(&self, k: usize) -> &Step {
         &self.steps[k - 1]
     }
+
+    /// The feed-forward maps of the goal, for `k = 1..=horizon` (at most the pass's):
+    /// `k_k = L_k g` with `L_k = C_aa^{-1} P_k`, `P_k = -B^T H_{k-1}`, `H_0 = -M_f`,
+    /// `H_k = (A + B K_k)^T H_{k-1}`. Calls `visit(k, P_k, L_k)` in increasing `k`.
+    /// O(horizon n^2 (n + m)), two `m x n` and two `n x n` buffers.
+    pub(crate) fn for_each_feed_forward_map(
+        &self,
+        horizon: usize,
+        mut visit: impl FnMut(usize, &DMatrix<f64>, &DMatrix<f64>),
+    ) {
+        let (n, na) = (self.model.state_dim(), self.model.action_dim());
+        let b = self.model.dynamics().b();
+        let mut h = -self.model.m_f();
+        let mut h_next = DMatrix::zeros(n, n);
+        let mut p = DMatrix::zeros(na, n);
+        let mut l = DMatrix::zeros(na, n);
+        for k in 1..=horizon.min(self.horizon()) {
+            let st = self.step(k);
+            p.gemm_tr(-1.0, b, &h, 0.0);
+            l.copy_from(&p);
+            st.chol.solve_mut(&mut l);
+            visit(k, &p, &l);
+            h_next.gemm_tr(1.0, &st.closed, &h, 0.0);
+            std::mem::swap(&mut h, &mut h_next);
+        }
+    }
+}
+
+/// `(m/2) log(2 pi)`: the Gaussian normaliser of an `m`-dimensional action.
+pub(crate) fn half_log_2pi(m: usize) -> f64 {
+    0.5 * m as f64 * (2.0 * PI).ln()
 }
 
 /// The goal-dependent part of the backward pass: `G_k` (value gradient), the feed-forward
@@ -163,7 +224,11 @@ pub struct LinearPass {
 
 impl LinearPass {
     /// Runs the linear recursion for `goal` over the quadratic pass's horizon. O(T n^2).
+    ///
+    /// [`Error::Mismatch`] if `quad` was computed for another model, [`Error::Shape`] /
+    /// [`Error::NonFinite`] for a bad goal.
     pub fn new(model: &LqrModel, quad: &QuadraticPass, goal: &DVector<f64>) -> Result<Self> {
+        quad.check_model(model)?;
         let n = model.state_dim();
         check_len("goal", goal, n)?;
         check_finite("goal", goal)?;
@@ -177,7 +242,7 @@ impl LinearPass {
         g.push(-&mf_goal);
         c.push(0.5 * goal.dot(&mf_goal));
         let mut fa = DVector::zeros(na);
-        let half_log_2pi = 0.5 * na as f64 * (2.0 * PI).ln();
+        let half_log_2pi = half_log_2pi(na);
         for k in 1..=h {
             let st = quad.step(k);
             let gp = &g[k - 1];
@@ -196,33 +261,37 @@ impl LinearPass {
         Ok(Self { g, ff, c })
     }
 
-    /// Value gradient `G_k` at `k` steps to go.
+    /// Value gradient `G_k` at `k` steps to go, `k <= horizon`; `None` beyond.
     #[must_use]
-    pub fn value_gradient(&self, k: usize) -> &DVector<f64> {
-        &self.g[k]
+    pub fn value_gradient(&self, k: usize) -> Option<&DVector<f64>> {
+        self.g.get(k)
     }
 
-    /// Feed-forward term `k_k` at `k` steps to go, `k >= 1`.
+    /// Feed-forward term `k_k` at `k` steps to go, `1 <= k <= horizon`; `None` outside.
     #[must_use]
-    pub fn feed_forward(&self, k: usize) -> &DVector<f64> {
-        &self.ff[k - 1]
+    pub fn feed_forward(&self, k: usize) -> Option<&DVector<f64>> {
+        k.checked_sub(1).and_then(|i| self.ff.get(i))
     }
 
-    /// Value constant `c_k` at `k` steps to go.
+    /// Value constant `c_k` at `k` steps to go, `k <= horizon`; `None` beyond.
     #[must_use]
-    pub fn value_constant(&self, k: usize) -> f64 {
-        self.c[k]
+    pub fn value_constant(&self, k: usize) -> Option<f64> {
+        self.c.get(k).copied()
     }
 }
 
 /// The soft-optimal (MaxEnt) policy of a model for one goal and horizon `T`:
 /// `pi_t(a | s) = N(a; K_{T-t} s + k_{T-t}, C_aa^{-1})` for `t = 0..T-1` (eq. 6.4).
+///
+/// Every accessor checks its time index and vector lengths and reports [`Error::Index`] /
+/// [`Error::Shape`] instead of panicking.
 #[derive(Debug, Clone)]
 pub struct Policy<'a> {
     model: &'a LqrModel,
     quad: Cow<'a, QuadraticPass>,
     lin: LinearPass,
     horizon: usize,
+    goal: DVector<f64>,
 }
 
 impl<'a> Policy<'a> {
@@ -235,17 +304,20 @@ impl<'a> Policy<'a> {
             quad: Cow::Owned(quad),
             lin,
             horizon,
+            goal: goal.clone(),
         })
     }
 
-    /// The policy reusing a precomputed quadratic pass (its horizon must be at least
-    /// `horizon`). O(horizon n^2).
+    /// The policy reusing a precomputed quadratic pass of the same model (its horizon must
+    /// be at least `horizon`). O(horizon n^2). [`Error::Mismatch`] if `quad` belongs to
+    /// another model, [`Error::Horizon`] if `horizon` is 0 or beyond the pass.
     pub fn with_pass(
         model: &'a LqrModel,
         quad: &'a QuadraticPass,
         horizon: usize,
         goal: &DVector<f64>,
     ) -> Result<Self> {
+        quad.check_model(model)?;
         if horizon == 0 || horizon > quad.horizon() {
             return Err(Error::Horizon {
                 horizon,
@@ -258,6 +330,7 @@ impl<'a> Policy<'a> {
             quad: Cow::Borrowed(quad),
             lin,
             horizon,
+            goal: goal.clone(),
         })
     }
 
@@ -273,86 +346,113 @@ impl<'a> Policy<'a> {
         self.horizon
     }
 
+    /// The goal `s_G` the policy aims at.
+    #[must_use]
+    pub fn goal(&self) -> &DVector<f64> {
+        &self.goal
+    }
+
     pub(crate) fn quad(&self) -> &QuadraticPass {
         &self.quad
     }
 
-    fn steps_to_go(&self, t: usize) -> usize {
-        assert!(t < self.horizon, "time {t} outside 0..{}", self.horizon);
-        self.horizon - t
+    /// Steps to go at time `t`; [`Error::Index`] unless `t < T`.
+    fn steps_to_go(&self, t: usize) -> Result<usize> {
+        if t < self.horizon {
+            Ok(self.horizon - t)
+        } else {
+            Err(Error::Index {
+                what: "time".into(),
+                index: t,
+                len: self.horizon,
+            })
+        }
+    }
+
+    fn check_state(&self, s: &DVector<f64>) -> Result<()> {
+        check_len("state", s, self.model.state_dim())
+    }
+
+    fn check_action(&self, a: &DVector<f64>) -> Result<()> {
+        check_len("action", a, self.model.action_dim())
     }
 
     /// Feedback gain `K` at time `t < T`.
-    #[must_use]
-    pub fn gain(&self, t: usize) -> &DMatrix<f64> {
-        self.quad.gain(self.steps_to_go(t))
+    pub fn gain(&self, t: usize) -> Result<&DMatrix<f64>> {
+        Ok(&self.quad.step(self.steps_to_go(t)?).gain)
     }
 
     /// Feed-forward term `k` at time `t < T`.
-    #[must_use]
-    pub fn feed_forward(&self, t: usize) -> &DVector<f64> {
-        self.lin.feed_forward(self.steps_to_go(t))
+    pub fn feed_forward(&self, t: usize) -> Result<&DVector<f64>> {
+        Ok(&self.lin.ff[self.steps_to_go(t)? - 1])
     }
 
-    /// Mean action `K s + k` at time `t < T`. O(mn).
-    #[must_use]
-    pub fn mean(&self, t: usize, s: &DVector<f64>) -> DVector<f64> {
-        let k = self.steps_to_go(t);
-        let mut mu = self.lin.feed_forward(k).clone();
-        mu.gemv(1.0, self.quad.gain(k), s, 1.0);
+    /// Mean action `K s + k` at steps to go `k` (checked by the caller).
+    pub(crate) fn mean_at(&self, k: usize, s: &DVector<f64>) -> DVector<f64> {
+        let mut mu = self.lin.ff[k - 1].clone();
+        mu.gemv(1.0, &self.quad.step(k).gain, s, 1.0);
         mu
     }
 
+    /// Mean action `K s + k` at time `t < T`, `s` of length `n`. O(mn).
+    pub fn mean(&self, t: usize, s: &DVector<f64>) -> Result<DVector<f64>> {
+        let k = self.steps_to_go(t)?;
+        self.check_state(s)?;
+        Ok(self.mean_at(k, s))
+    }
+
     /// Action covariance `C_aa^{-1}` at time `t < T`.
-    #[must_use]
-    pub fn covariance(&self, t: usize) -> &DMatrix<f64> {
-        self.quad.covariance(self.steps_to_go(t))
+    pub fn covariance(&self, t: usize) -> Result<&DMatrix<f64>> {
+        Ok(&self.quad.step(self.steps_to_go(t)?).cov)
     }
 
     /// Exact `log pi_t(a | s) = -(1/2) r^T C_aa r + (1/2) log |C_aa| - (m/2) log 2 pi`,
     /// `r = a - K s - k`. O(mn + m^2).
-    #[must_use]
-    pub fn log_prob(&self, t: usize, s: &DVector<f64>, a: &DVector<f64>) -> f64 {
-        let k = self.steps_to_go(t);
-        let r = a - self.mean(t, s);
-        log_gaussian(self.quad.step(k), &r)
+    pub fn log_prob(&self, t: usize, s: &DVector<f64>, a: &DVector<f64>) -> Result<f64> {
+        let k = self.steps_to_go(t)?;
+        self.check_state(s)?;
+        self.check_action(a)?;
+        let r = a - self.mean_at(k, s);
+        Ok(log_gaussian(self.quad.step(k), &r))
     }
 
     /// Soft value `V_t(s) = (1/2) s^T D s + s^T G + c` at time `t <= T` (`V_T` is the final
     /// cost). O(n^2).
-    #[must_use]
-    pub fn value(&self, t: usize, s: &DVector<f64>) -> f64 {
-        assert!(
-            t <= self.horizon,
-            "time {t} beyond horizon {}",
-            self.horizon
-        );
+    pub fn value(&self, t: usize, s: &DVector<f64>) -> Result<f64> {
+        if t > self.horizon {
+            return Err(Error::Index {
+                what: "time (value)".into(),
+                index: t,
+                len: self.horizon + 1,
+            });
+        }
+        self.check_state(s)?;
         let k = self.horizon - t;
-        0.5 * s.dot(&(&self.quad.d[k] * s)) + s.dot(&self.lin.g[k]) + self.lin.c[k]
+        Ok(0.5 * s.dot(&(&self.quad.d[k] * s)) + s.dot(&self.lin.g[k]) + self.lin.c[k])
     }
 
     /// Soft state-action value `Q_t(s, a) = (1/2) x^T M x + E[V_{t+1}(A s + B a + w)]`
     /// (eq. 6.5), `t < T`. O((m+n)^2).
-    #[must_use]
-    pub fn q_value(&self, t: usize, s: &DVector<f64>, a: &DVector<f64>) -> f64 {
-        let k = self.steps_to_go(t);
+    pub fn q_value(&self, t: usize, s: &DVector<f64>, a: &DVector<f64>) -> Result<f64> {
+        let k = self.steps_to_go(t)?;
+        self.check_state(s)?;
+        self.check_action(a)?;
         let dynm = self.model.dynamics();
         let next = dynm.a() * s + dynm.b() * a;
         let noise = 0.5 * self.quad.d[k - 1].component_mul(dynm.sigma()).sum();
         let x = stack(a, s);
-        0.5 * x.dot(&(self.model.m() * &x))
+        Ok(0.5 * x.dot(&(self.model.m() * &x))
             + 0.5 * next.dot(&(&self.quad.d[k - 1] * &next))
             + next.dot(&self.lin.g[k - 1])
             + self.lin.c[k - 1]
-            + noise
+            + noise)
     }
 }
 
 /// `log N(r; 0, C_aa^{-1})` with precision `C_aa`.
 pub(crate) fn log_gaussian(step: &Step, r: &DVector<f64>) -> f64 {
-    let na = r.len() as f64;
     let quad = r.dot(&(&step.c_aa * r));
-    -0.5 * quad + 0.5 * step.log_det - 0.5 * na * (2.0 * PI).ln()
+    -0.5 * quad + 0.5 * step.log_det - half_log_2pi(r.len())
 }
 
 pub(crate) fn symmetrize(m: &mut DMatrix<f64>) {

@@ -18,13 +18,8 @@ pub(crate) fn standard_normal(rng: &mut impl Rng) -> f64 {
 
 impl Policy<'_> {
     /// One trajectory from `start`: `a_t ~ pi_t(. | s_t)`, `s_{t+1} = A s_t + B a_t + w_t`.
-    /// The returned demonstration carries `goal`. O(T (mn + n^2)).
-    pub fn sample(
-        &self,
-        start: &DVector<f64>,
-        goal: &DVector<f64>,
-        rng: &mut impl Rng,
-    ) -> Result<Demonstration> {
+    /// The returned demonstration carries the policy's goal. O(T (mn + n^2)).
+    pub fn sample(&self, start: &DVector<f64>, rng: &mut impl Rng) -> Result<Demonstration> {
         let model = self.model();
         let (n, na) = (model.state_dim(), model.action_dim());
         check_len("start state", start, n)?;
@@ -45,27 +40,24 @@ impl Policy<'_> {
                 .l_dirty()
                 .tr_solve_lower_triangular(&za)
                 .unwrap_or_else(|| za.clone());
-            let a = self.mean(t, &s) + eps;
+            let a = self.mean_at(k, &s) + eps;
             zs.iter_mut().for_each(|z| *z = standard_normal(rng));
             let dynm = model.dynamics();
             s = dynm.a() * &s + dynm.b() * &a + dynm.sigma_sqrt() * &zs;
             actions.set_column(t, &a);
             states.set_column(t + 1, &s);
         }
-        Demonstration::new(states, actions, goal.clone())
+        Demonstration::new(states, actions, self.goal().clone())
     }
 
     /// `count` trajectories from `start`, reproducible from `seed` (`ChaCha8`).
     pub fn sample_many(
         &self,
         start: &DVector<f64>,
-        goal: &DVector<f64>,
         count: usize,
         seed: u64,
     ) -> Result<Vec<Demonstration>> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        (0..count)
-            .map(|_| self.sample(start, goal, &mut rng))
-            .collect()
+        (0..count).map(|_| self.sample(start, &mut rng)).collect()
     }
 }

@@ -40,7 +40,7 @@ fn check(
         let goal = common::gaussian_vector(&mut r, n, 1.0);
         let policy = Policy::new(&model, horizon, &goal).unwrap();
         policy
-            .sample_many(&common::gaussian_vector(&mut r, n, 1.0), &goal, 3, seed)
+            .sample_many(&common::gaussian_vector(&mut r, n, 1.0), 3, seed)
             .unwrap()
     } else {
         (0..3)

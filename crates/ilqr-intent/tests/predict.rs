@@ -1,15 +1,23 @@
 //! Bayesian prediction (eq. 6.7): the posterior sums to 1 and equals the brute-force
 //! recomputation without the goal precomputation, for every prior; priors, duration inference
 //! and next-target prediction behave as specified.
+//!
+//! The brute force ([`Predictor::posterior_exhaustive`], i.e. `prefix_log_likelihood`) shares
+//! the `QuadraticPass` (`D_k`, `K_k`, `C_aa`) with the fast path. That is acceptable: the pass
+//! is checked independently (tests/recursion.rs: its policy mean against a classical batch LQR
+//! solve, its normalisation and `V = -log int exp(-Q)` by quadrature, its moments by Monte
+//! Carlo, and the likelihood's gradient by finite differences), so what this comparison tests
+//! is the goal precomputation (`H_k`, `L_k`, `Gamma`, the prefix sums, the `alpha`/`beta`
+//! sweep) against the direct per-goal linear pass.
 
 #![allow(clippy::unwrap_used, reason = "tests")]
 
 mod common;
 
-use common::{gaussian_vector, random_model, rng};
+use common::{gaussian_vector, random_costs_like, random_model, rng};
 use ilqr_intent::{
-    Candidate, DistancePrior, FlatPrior, Hypothesis, IntentionModel, MarkovPrior, Observation,
-    Policy, Predictor, Prior, ProductPrior,
+    Candidate, DistancePrior, FlatPrior, Hypothesis, IntentionModel, LqrModel, MarkovPrior,
+    Observation, Policy, Predictor, Prior, ProductPrior, hand,
 };
 use nalgebra::DMatrix;
 use proptest::prelude::*;
@@ -21,12 +29,14 @@ fn setup(
     observed: usize,
 ) -> (Predictor, Observation, Vec<Candidate>, usize) {
     let mut r = rng(seed);
-    let models: Vec<_> = (0..3).map(|_| random_model(&mut r, n, m)).collect();
+    // Intentions share the dynamics (required by the predictor) and differ in their costs.
+    let base = random_model(&mut r, n, m);
+    let models: Vec<_> = (0..3).map(|_| random_costs_like(&mut r, &base)).collect();
     let goal = gaussian_vector(&mut r, n, 1.0);
     let horizon = observed + 5;
     let policy = Policy::new(&models[1], horizon, &goal).unwrap();
     let demo = policy
-        .sample(&gaussian_vector(&mut r, n, 1.0), &goal, &mut r)
+        .sample(&gaussian_vector(&mut r, n, 1.0), &mut r)
         .unwrap();
     let obs = Observation::new(
         demo.states().columns(0, observed + 1).into_owned(),
@@ -114,6 +124,24 @@ fn duration_is_inferred_from_remaining_distance() {
     };
     let post = predictor.posterior(&obs, &[c], &FlatPrior, &[]).unwrap();
     assert_eq!(post.hypotheses[0].duration, 4 + 6);
+    assert_eq!(post.hypotheses[0].clamped_from, None);
+}
+
+#[test]
+fn inferred_duration_beyond_the_largest_is_clamped_and_recorded() {
+    // Largest duration 4 + 20 = 24; a goal 100 average steps away infers 104.
+    let (predictor, obs, _, _) = setup(7, 3, 1, 4);
+    let mut goal = obs.current_state();
+    goal[0] += 0.3 * 100.0;
+    let c = Candidate {
+        goal,
+        intention: 2,
+        duration: None,
+    };
+    let post = predictor.posterior(&obs, &[c], &FlatPrior, &[]).unwrap();
+    let h = &post.hypotheses[0];
+    assert_eq!(h.duration, predictor.max_horizon());
+    assert_eq!(h.clamped_from, Some(4 + 100));
 }
 
 #[test]
@@ -127,6 +155,7 @@ fn priors_follow_equations() {
         goal: nalgebra::DVector::from_vec(vec![x, 0.0, 0.0]),
         intention: i,
         duration: 3,
+        clamped_from: None,
     };
     let d = DistancePrior::new(2.0, vec![0, 1]).unwrap();
     assert!((d.log_prior(&ctx, &h(1.5, 0)) + 3.0).abs() < 1e-12);
@@ -152,6 +181,7 @@ fn next_target_marginalises_the_current_target() {
             goal: gaussian_vector(&mut rng(i), 3, 1.0),
             intention: i as usize,
             duration: 10,
+            clamped_from: None,
         })
         .collect();
     // Deterministic transition: current intention i -> next intention (i + 1) % 3.
@@ -176,5 +206,102 @@ fn next_target_marginalises_the_current_target() {
             "next {j}: {pj} vs {expected}"
         );
     }
-    let _ = DMatrix::<f64>::zeros(1, 1);
+}
+
+fn hand_costs(base: &LqrModel, effort: f64, damping: f64) -> LqrModel {
+    let mut m = DMatrix::zeros(13, 13);
+    let mut mf = DMatrix::zeros(10, 10);
+    for i in 0..3 {
+        m[(i, i)] = effort;
+        m[(6 + i, 6 + i)] = damping;
+        m[(9 + i, 9 + i)] = 0.05;
+        m[(i, 6 + i)] = 0.1;
+        m[(6 + i, i)] = 0.1;
+        mf[(i, i)] = 10.0;
+    }
+    LqrModel::new(base.dynamics().clone(), m, mf).unwrap()
+}
+
+#[test]
+fn hand_model_long_horizons_fast_equals_brute_force() {
+    // The thesis's setting: hand model, a 100-step observed prefix, durations up to 350 with a
+    // largest duration of 400 (long backward passes: the prefix sums and H_k run far).
+    let base = hand::initial_model(0.1, 0.0).unwrap();
+    let models: Vec<LqrModel> = [(1.0, 0.5), (2.0, 0.2), (4.0, 1.0)]
+        .iter()
+        .map(|&(e, d)| hand_costs(&base, e, d))
+        .collect();
+    let goal = hand::goal([0.8, -0.4, 0.3]);
+    let start = hand::state([-0.5, 0.2, 0.0], [0.0; 3], [0.0; 3]);
+    let demo = Policy::new(&models[1], 300, &goal)
+        .unwrap()
+        .sample_many(&start, 1, 3)
+        .unwrap()
+        .remove(0);
+    let obs = Observation::new(
+        demo.states().columns(0, 101).into_owned(),
+        demo.actions().columns(0, 100).into_owned(),
+    )
+    .unwrap();
+    let predictor = Predictor::new(
+        models
+            .into_iter()
+            .map(|model| IntentionModel {
+                model,
+                avg_step_distance: 0.004,
+            })
+            .collect(),
+        400,
+        vec![0, 1, 2],
+    )
+    .unwrap();
+    let mut r = rng(17);
+    let mut candidates = vec![Candidate {
+        goal: goal.clone(),
+        intention: 1,
+        duration: Some(300),
+    }];
+    for (i, duration) in [
+        Some(100),
+        Some(101),
+        Some(180),
+        Some(260),
+        Some(349),
+        Some(350),
+        None,
+        None,
+        None,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let p = gaussian_vector(&mut r, 3, 0.7);
+        candidates.push(Candidate {
+            goal: hand::goal([p[0], p[1], p[2]]),
+            intention: i % 3,
+            duration,
+        });
+    }
+    let fast = predictor
+        .posterior(&obs, &candidates, &FlatPrior, &[])
+        .unwrap();
+    let slow = predictor
+        .posterior_exhaustive(&obs, &candidates, &FlatPrior, &[])
+        .unwrap();
+    assert_eq!(fast.hypotheses, slow.hypotheses);
+    assert!(fast.hypotheses.iter().any(|h| h.duration > 300));
+    for (h, (a, b)) in fast
+        .hypotheses
+        .iter()
+        .zip(fast.log_likelihood.iter().zip(&slow.log_likelihood))
+    {
+        assert!(
+            (a - b).abs() < 1e-8 * (1.0 + b.abs()),
+            "T = {}: fast {a} vs brute force {b}",
+            h.duration
+        );
+    }
+    for (a, b) in fast.probabilities.iter().zip(&slow.probabilities) {
+        assert!((a - b).abs() < 1e-9, "posterior {a} vs {b}");
+    }
 }

@@ -20,11 +20,15 @@ fn sample(model: &LqrModel, count: usize, horizon: usize, seed: u64) -> Vec<Demo
             let start = gaussian_vector(&mut r, n, 1.0);
             let policy = Policy::new(model, horizon, &goal).unwrap();
             policy
-                .sample_many(&start, &goal, 1, seed ^ (i as u64 + 1))
+                .sample_many(&start, 1, seed ^ (i as u64 + 1))
                 .unwrap()
                 .remove(0)
         })
         .collect()
+}
+
+fn steps_of(demos: &[Demonstration]) -> f64 {
+    demos.iter().map(Demonstration::horizon).sum::<usize>() as f64
 }
 
 #[test]
@@ -50,9 +54,14 @@ fn fitted_model_recovers_held_out_likelihood_within_one_percent() {
     let ll_fit = log_likelihood_many(&fitted.model, &test).unwrap();
     let ll_start = log_likelihood_many(&start, &test).unwrap();
     let ratio = ll_fit / ll_true;
+    let steps = steps_of(&test);
     eprintln!(
-        "held-out log-likelihood: true {ll_true:.3}, fitted {ll_fit:.3}, start {ll_start:.3}, ratio {ratio:.5}"
+        "held-out log-likelihood: true {ll_true:.3}, fitted {ll_fit:.3}, start {ll_start:.3}, ratio {ratio:.5}; \
+         per step: true {:.4}, fitted {:.4} nats",
+        ll_true / steps,
+        ll_fit / steps
     );
+    // The 1% ratio is only meaningful for a log-likelihood of fixed (negative) sign.
     assert!(ll_true < 0.0);
     assert!((ratio - 1.0).abs() < 0.01, "ratio {ratio}");
     // The start is far off, so the check is not vacuous.
@@ -96,7 +105,7 @@ fn hand_model_with_thesis_masks_recovers_held_out_likelihood() {
                 let goal = hand::goal(target);
                 let policy = Policy::new(&truth, 20, &goal).unwrap();
                 policy
-                    .sample_many(&start, &goal, 1, seed * 1000 + i as u64)
+                    .sample_many(&start, 1, seed * 1000 + i as u64)
                     .unwrap()
                     .remove(0)
             })
@@ -135,9 +144,15 @@ fn hand_model_with_thesis_masks_recovers_held_out_likelihood() {
     let ll_fit = log_likelihood_many(&fitted.model, &test).unwrap();
     let ll_start = log_likelihood_many(&base, &test).unwrap();
     let ratio = ll_fit / ll_true;
+    let steps = steps_of(&test);
     eprintln!(
-        "hand model held-out log-likelihood: true {ll_true:.3}, fitted {ll_fit:.3}, start {ll_start:.3}, ratio {ratio:.5}"
+        "hand model held-out log-likelihood: true {ll_true:.3}, fitted {ll_fit:.3}, start {ll_start:.3}, ratio {ratio:.5}; \
+         per step: true {:.4}, fitted {:.4} nats",
+        ll_true / steps,
+        ll_fit / steps
     );
+    // The 1% ratio is only meaningful for a log-likelihood of fixed (negative) sign.
+    assert!(ll_true < 0.0, "true held-out log-likelihood {ll_true}");
     assert!((ratio - 1.0).abs() < 0.01, "ratio {ratio}");
     assert!((ll_start / ll_true - 1.0).abs() > 0.05);
 }
@@ -168,6 +183,12 @@ fn minibatch_fit_is_seeded_and_improves_on_the_start() {
     let ll_true = log_likelihood_many(&truth, &test).unwrap();
     let ll_fit = log_likelihood_many(&a.model, &test).unwrap();
     let ll_start = log_likelihood_many(&start, &test).unwrap();
-    eprintln!("minibatch: true {ll_true:.3}, fitted {ll_fit:.3}, start {ll_start:.3}");
+    let steps = steps_of(&test);
+    eprintln!(
+        "minibatch: true {ll_true:.3}, fitted {ll_fit:.3}, start {ll_start:.3}; per step: true {:.4}, fitted {:.4} nats",
+        ll_true / steps,
+        ll_fit / steps
+    );
+    assert!(ll_true < 0.0);
     assert!((ll_fit / ll_true - 1.0).abs() < 0.5 * (ll_start / ll_true - 1.0).abs());
 }

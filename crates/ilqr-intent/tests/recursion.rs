@@ -66,7 +66,7 @@ proptest! {
         // the optimal action.
         let mut s = s0;
         for (t, ut) in u.iter().enumerate() {
-            let mu = policy.mean(t, &s);
+            let mu = policy.mean(t, &s).unwrap();
             let err = (&mu - ut).amax();
             prop_assert!(err < 1e-7 * (1.0 + ut.amax()), "t {t}: mean {mu} vs lqr {ut}");
             s = model.dynamics().a() * &s + model.dynamics().b() * ut;
@@ -91,28 +91,28 @@ proptest! {
         let policy = Policy::new(&model, horizon, &g).unwrap();
         let sv = DVector::from_element(1, s);
         for t in 0..horizon {
-            let mu = policy.mean(t, &sv)[0];
-            let sd = policy.covariance(t)[(0, 0)].sqrt();
+            let mu = policy.mean(t, &sv).unwrap()[0];
+            let sd = policy.covariance(t).unwrap()[(0, 0)].sqrt();
             // Trapezoid over mean +- 12 sd.
             let steps = 4000_u32;
             let (lo, hi) = (mu - 12.0 * sd, mu + 12.0 * sd);
             let dx = (hi - lo) / f64::from(steps);
             let (mut mass, mut z) = (0.0, 0.0);
             // exp(-Q) relative to exp(-V) to avoid overflow: exp(V - Q) = pi.
-            let v = policy.value(t, &sv);
+            let v = policy.value(t, &sv).unwrap();
             for i in 0..=steps {
                 let w = if i == 0 || i == steps { 0.5 } else { 1.0 };
                 let av = DVector::from_element(1, lo + dx * f64::from(i));
-                mass += w * policy.log_prob(t, &sv, &av).exp() * dx;
-                z += w * (v - policy.q_value(t, &sv, &av)).exp() * dx;
+                mass += w * policy.log_prob(t, &sv, &av).unwrap().exp() * dx;
+                z += w * (v - policy.q_value(t, &sv, &av).unwrap()).exp() * dx;
             }
             prop_assert!((mass - 1.0).abs() < 1e-9, "t {t}: int pi = {mass}");
             // int exp(-Q) = exp(-V)  <=>  int exp(V - Q) = 1.
             prop_assert!((z - 1.0).abs() < 1e-9, "t {t}: int exp(V - Q) = {z}");
             // And log pi = V - Q pointwise.
             let av = DVector::from_element(1, mu + 0.7 * sd);
-            let lp = policy.log_prob(t, &sv, &av);
-            let vq = v - policy.q_value(t, &sv, &av);
+            let lp = policy.log_prob(t, &sv, &av).unwrap();
+            let vq = v - policy.q_value(t, &sv, &av).unwrap();
             prop_assert!((lp - vq).abs() < 1e-9 * (1.0 + lp.abs()), "log pi {lp} vs V-Q {vq}");
         }
     }
@@ -120,15 +120,38 @@ proptest! {
 
 #[test]
 fn moments_match_monte_carlo_within_sampling_error() {
+    moments_against_monte_carlo(false);
+}
+
+#[test]
+fn moments_from_a_gaussian_start_match_monte_carlo() {
+    moments_against_monte_carlo(true);
+}
+
+/// Forward moments against 4000 sampled trajectories, from a point start or from
+/// `s_0 ~ N(mean, P)` with a random full-rank `P` (each trajectory draws its own start).
+fn moments_against_monte_carlo(gaussian_start: bool) {
     for (seed, n, m, horizon) in [(1u64, 3usize, 2usize, 6usize), (2, 5, 1, 4), (3, 2, 3, 8)] {
         let mut r = rng(seed);
         let model = random_model(&mut r, n, m);
         let goal = gaussian_vector(&mut r, n, 1.0);
         let start = gaussian_vector(&mut r, n, 1.0);
         let policy = Policy::new(&model, horizon, &goal).unwrap();
-        let mom = policy.moments(&start, &DMatrix::zeros(n, n)).unwrap();
+        let root = if gaussian_start {
+            common::gaussian_matrix(&mut r, n, n, 0.5)
+        } else {
+            DMatrix::zeros(n, n)
+        };
+        let start_cov = &root * root.transpose();
+        let mom = policy.moments(&start, &start_cov).unwrap();
         let count = 4000;
-        let demos = policy.sample_many(&start, &goal, count, seed).unwrap();
+        let mut sampler = rng(seed ^ 0x5eed);
+        let demos: Vec<_> = (0..count)
+            .map(|_| {
+                let s0 = &start + &root * gaussian_vector(&mut sampler, n, 1.0);
+                policy.sample(&s0, &mut sampler).unwrap()
+            })
+            .collect();
         let d = n + m;
         let mut worst: f64 = 0.0;
         for t in 0..=horizon {
@@ -165,7 +188,10 @@ fn moments_match_monte_carlo_within_sampling_error() {
                 }
             }
         }
-        assert!(worst < 5.0, "seed {seed}: worst z-score {worst}");
+        assert!(
+            worst < 5.0,
+            "seed {seed} (gaussian start {gaussian_start}): worst z-score {worst}"
+        );
     }
 }
 

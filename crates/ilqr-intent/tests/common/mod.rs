@@ -69,3 +69,17 @@ pub fn random_symmetric(rng: &mut impl Rng, d: usize) -> DMatrix<f64> {
     let r = gaussian_matrix(rng, d, d, 1.0);
     (&r + r.transpose()) * 0.5
 }
+
+/// A random cost pair (`M` PSD with action block >= 0.5 I, `M_f` PSD, possibly low rank) on
+/// the dynamics of `base`: intentions of one predictor must share their dynamics.
+pub fn random_costs_like(rng: &mut impl Rng, base: &LqrModel) -> LqrModel {
+    let (n, m) = (base.state_dim(), base.action_dim());
+    let d = n + m;
+    let mut cost = random_psd(rng, d, d, 0.05);
+    for i in 0..m {
+        cost[(i, i)] += 0.5;
+    }
+    let rank = 1 + rng.random_range(0..n);
+    let mf = random_psd(rng, n, rank, 0.0);
+    with_costs(base, cost, mf)
+}
