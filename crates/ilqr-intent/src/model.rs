@@ -248,10 +248,10 @@ impl Mask {
         self.dim
     }
 
-    /// Whether entry `(i, j)` is trained.
+    /// Whether entry `(i, j)` is trained (`false` outside the mask's `dim x dim`).
     #[must_use]
     pub fn is_free(&self, i: usize, j: usize) -> bool {
-        self.free[i * self.dim + j]
+        i < self.dim && j < self.dim && self.free[i * self.dim + j]
     }
 
     /// Free entries of the upper triangle `(i, j)`, `i <= j`, row by row: the fitted

@@ -22,10 +22,12 @@ pub struct Moments {
 }
 
 impl Moments {
-    /// Second moment `E[x_t x_t^T] = Cov + mean mean^T` (the feature expectation of eq. 6.3).
+    /// Second moment `E[x_t x_t^T] = Cov + mean mean^T` (the feature expectation of eq. 6.3);
+    /// `None` for `t` past the horizon.
     #[must_use]
-    pub fn x_second_moment(&self, t: usize) -> DMatrix<f64> {
-        &self.x_cov[t] + &self.x_mean[t] * self.x_mean[t].transpose()
+    pub fn x_second_moment(&self, t: usize) -> Option<DMatrix<f64>> {
+        let (cov, mean) = (self.x_cov.get(t)?, self.x_mean.get(t)?);
+        Some(cov + mean * mean.transpose())
     }
 }
 

@@ -170,7 +170,7 @@ fn moments_against_monte_carlo(gaussian_start: bool) {
                 })
                 .collect();
             let (mean, second) = if t < horizon {
-                (mom.x_mean[t].clone(), mom.x_second_moment(t))
+                (mom.x_mean[t].clone(), mom.x_second_moment(t).unwrap())
             } else {
                 (
                     mom.final_mean.clone(),
