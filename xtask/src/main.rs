@@ -18,7 +18,7 @@ cargo xtask: project automation for large-scale-ioc
 
 USAGE:
     cargo xtask reproduce-paper [--quick] [--only EXP,...] [--out DIR] [--datasets DIR] [--char-data DIR]
-                                [--statsbomb DIR] [--metrica DIR]
+                                [--statsbomb DIR] [--metrica DIR] [--cad120 DIR]
     cargo xtask infer --mdp FILE --theta FILE [--method exact|softstar|softvi|beam] [...]
     cargo xtask learn --mdp FILE [--method exact|softstar|beam] [--epochs N] [...]
     cargo xtask help
@@ -41,6 +41,8 @@ OPTIONS:
                       <match_id>.json files, or one with events/ [default: <datasets>/statsbomb]
     --metrica DIR     Metrica sample games (Sample_Game_N/ folders) for the soccer experiment
                       [default: <datasets>/metrica]; give either or both
+    --cad120 DIR      a CAD-120 folder (Subject<N>_annotations/ side by side) for the cad120
+                      experiment [default: none: the seeded simulator generates the data]
     -h, --help        print this help
 ";
 
@@ -54,6 +56,7 @@ struct ReproduceArgs {
     char_data: Option<PathBuf>,
     statsbomb: Option<PathBuf>,
     metrica: Option<PathBuf>,
+    cad120: Option<PathBuf>,
 }
 
 /// The workspace root (the parent of this crate's manifest directory).
@@ -109,6 +112,9 @@ fn parse_reproduce(args: impl IntoIterator<Item = String>) -> Result<Option<Repr
             "--metrica" => {
                 out.metrica = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
             }
+            "--cad120" => {
+                out.cad120 = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
+            }
             other => {
                 bail!("unknown argument `{other}` for reproduce-paper (see `cargo xtask --help`)")
             }
@@ -145,6 +151,7 @@ fn reproduce_paper(args: ReproduceArgs) -> Result<bool> {
     ctx.char_data = args.char_data;
     ctx.statsbomb = args.statsbomb;
     ctx.metrica = args.metrica;
+    ctx.cad120 = args.cad120;
     report::run_all(&ctx, &selected)
 }
 

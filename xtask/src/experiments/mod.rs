@@ -2,6 +2,7 @@
 
 mod astar;
 mod baselines;
+mod cad120;
 mod char;
 mod comparison;
 mod soccer;
@@ -28,6 +29,9 @@ pub struct Context {
     /// `<datasets>/statsbomb` and `<datasets>/metrica`; when only one is given, only it is used).
     pub statsbomb: Option<PathBuf>,
     pub metrica: Option<PathBuf>,
+    /// `--cad120 DIR`: a real CAD-120 folder for the cad120 experiment (without it, the
+    /// seeded simulator of `domains-cad120` generates the data in memory).
+    pub cad120: Option<PathBuf>,
     /// Shared progress display; add bars with [`Context::spinner`] / [`Context::bar`].
     pub progress: MultiProgress,
 }
@@ -42,6 +46,7 @@ impl Context {
             char_data: None,
             statsbomb: None,
             metrica: None,
+            cad120: None,
             progress: MultiProgress::new(),
         }
     }
@@ -126,6 +131,7 @@ pub fn registry() -> Vec<Box<dyn Experiment>> {
         Box::new(synthetic::Synthetic),
         Box::new(char::Char),
         Box::new(soccer::Soccer),
+        Box::new(cad120::Cad120),
     ]
 }
 
