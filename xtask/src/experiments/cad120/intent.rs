@@ -219,6 +219,7 @@ pub fn next_hypothesis(position: [f64; 3], intention: usize) -> Hypothesis {
         goal: hand::goal(position),
         intention,
         duration: 1,
+        clamped_from: None,
     }
 }
 
