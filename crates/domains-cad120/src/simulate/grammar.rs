@@ -58,17 +58,19 @@ fn step(sub: SubActivity, hand: Hand, kind: StepKind) -> Step {
     Step { sub, hand, kind }
 }
 
+/// A reach for object `o` (grasping it or not).
+fn reach(out: &mut Vec<Step>, hand: Hand, o: usize, grasp: bool) {
+    out.push(step(
+        SubActivity::Reaching,
+        hand,
+        StepKind::Reach { object: o, grasp },
+    ));
+}
+
 /// Steps to pick up `o` and put it at `at` (reach, move, place), optionally followed by null.
 fn pick_place(out: &mut Vec<Step>, hand: Hand, o: usize, at: [f64; 3], null: bool) {
     use SubActivity as S;
-    out.push(step(
-        S::Reaching,
-        hand,
-        StepKind::Reach {
-            object: o,
-            grasp: true,
-        },
-    ));
+    reach(out, hand, o, true);
     out.push(step(
         S::Moving,
         hand,
@@ -84,14 +86,7 @@ fn pick_place(out: &mut Vec<Step>, hand: Hand, o: usize, at: [f64; 3], null: boo
 
 fn door(out: &mut Vec<Step>, hand: Hand, m: usize, open: bool) {
     use SubActivity as S;
-    out.push(step(
-        S::Reaching,
-        hand,
-        StepKind::Reach {
-            object: m,
-            grasp: false,
-        },
-    ));
+    reach(out, hand, m, false);
     let sub = if open { S::Opening } else { S::Closing };
     out.push(step(sub, hand, StepKind::Door { microwave: m, open }));
     out.push(step(S::Null, hand, StepKind::Null));
@@ -100,14 +95,7 @@ fn door(out: &mut Vec<Step>, hand: Hand, m: usize, open: bool) {
 fn drink_or_eat(out: &mut Vec<Step>, hand: Hand, o: usize, sub: SubActivity, scene: &Scene) {
     use SubActivity as S;
     let back = scene.objects[o].base;
-    out.push(step(
-        S::Reaching,
-        hand,
-        StepKind::Reach {
-            object: o,
-            grasp: true,
-        },
-    ));
+    reach(out, hand, o, true);
     out.push(step(
         S::Moving,
         hand,
@@ -160,14 +148,7 @@ pub(crate) fn plan(
             for o in pourers {
                 let h = hand(rng);
                 let back = scene.objects[o].base;
-                out.push(step(
-                    S::Reaching,
-                    h,
-                    StepKind::Reach {
-                        object: o,
-                        grasp: true,
-                    },
-                ));
+                reach(&mut out, h, o, true);
                 out.push(step(
                     S::Moving,
                     h,
@@ -192,14 +173,7 @@ pub(crate) fn plan(
             let cup = find("cup").unwrap_or(1);
             let h = hand(rng);
             let back = scene.objects[med].base;
-            out.push(step(
-                S::Reaching,
-                h,
-                StepKind::Reach {
-                    object: med,
-                    grasp: true,
-                },
-            ));
+            reach(&mut out, h, med, true);
             out.push(step(S::Moving, h, StepKind::Move { to: MoveTo::Front }));
             out.push(step(S::Opening, h, StepKind::Twist { open: true }));
             out.push(step(
@@ -262,14 +236,7 @@ pub(crate) fn plan(
             let h = hand(rng);
             door(&mut out, h, m, true);
             let back = scene.objects[cloth].base;
-            out.push(step(
-                S::Reaching,
-                h,
-                StepKind::Reach {
-                    object: cloth,
-                    grasp: true,
-                },
-            ));
+            reach(&mut out, h, cloth, true);
             out.push(step(
                 S::Moving,
                 h,

@@ -88,7 +88,7 @@ impl Candidates {
             .filter(|(_, g)| **g == group)
             .map(|(l, _)| *l)
             .collect();
-        log_sum_exp(&lp)
+        ioc_core::numerics::log_sum_exp(&lp)
     }
 
     fn next_hypotheses(&self) -> Vec<Hypothesis> {
@@ -101,14 +101,6 @@ impl Candidates {
             })
             .collect()
     }
-}
-
-fn log_sum_exp(xs: &[f64]) -> f64 {
-    let hi = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if !hi.is_finite() {
-        return hi;
-    }
-    hi + xs.iter().map(|x| (x - hi).exp()).sum::<f64>().ln()
 }
 
 /// Log-loss of a probability, floored at 1e-300.

@@ -202,7 +202,7 @@ pub fn prior_posterior(
     if !hi.is_finite() {
         return Err(anyhow!("prior rules out every candidate"));
     }
-    let z = hi + log_prior.iter().map(|x| (x - hi).exp()).sum::<f64>().ln();
+    let z = ioc_core::numerics::log_sum_exp(&log_prior);
     let log_posterior: Vec<f64> = log_prior.iter().map(|x| x - z).collect();
     Ok(Posterior {
         hypotheses: hypotheses.to_vec(),
