@@ -167,6 +167,17 @@ fn dive() -> impl Strategy<Value = usize> {
     prop_oneof![Just(0usize), 1usize..400]
 }
 
+/// SoftStar at eps = 1e-9 with this batch width and dive, in both modes (explore-and-sweep,
+/// fixed heuristic), named.
+fn tight_modes(width: f64, dive: usize) -> [(&'static str, SoftStarParams); 2] {
+    let mut sweeping = SoftStarParams::new(1e-9);
+    sweeping.batch_width = width;
+    sweeping.dive_steps = dive;
+    let mut fixed = sweeping.clone();
+    fixed.refine_heuristic = false;
+    [("explore-and-sweep", sweeping), ("fixed heuristic", fixed)]
+}
+
 fn exact_of(graph: &ExplicitGraph, theta: &[f64]) -> ExactSolution<u32> {
     let options = ExactOptions {
         expected_features: true,
@@ -196,12 +207,7 @@ proptest! {
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
         let guided = Scaled::<false>::with_upper(&graph, &exact, alpha, slack);
-        let mut sweeping = SoftStarParams::new(1e-9);
-        sweeping.batch_width = width;
-        sweeping.dive_steps = dive;
-        let mut fixed = sweeping.clone();
-        fixed.refine_heuristic = false;
-        for (mode, settings) in [("explore-and-sweep", sweeping), ("fixed heuristic", fixed)] {
+        for (mode, settings) in tight_modes(width, dive) {
             let engine = settings.validate().unwrap();
             for (name, out) in [("forward", engine.run(&guided, &theta)), ("bidirectional", engine.run_bidirectional(&guided, &theta))] {
                 let out = out.unwrap();
@@ -222,12 +228,7 @@ proptest! {
         let theta = p.convergent_theta();
         let exact = exact_of(&graph, &theta);
         let guided = Scaled::<true>::with_upper(&graph, &exact, alpha, f64::INFINITY);
-        let mut sweeping = SoftStarParams::new(1e-9);
-        sweeping.batch_width = width;
-        sweeping.dive_steps = dive;
-        let mut fixed = sweeping.clone();
-        fixed.refine_heuristic = false;
-        for (mode, settings) in [("explore-and-sweep", sweeping), ("fixed heuristic", fixed)] {
+        for (mode, settings) in tight_modes(width, dive) {
             let engine = settings.clone().validate().unwrap();
             for (name, out) in [("forward", engine.run(&guided, &theta)), ("bidirectional", engine.run_bidirectional(&guided, &theta))] {
                 let out = out.unwrap();

@@ -58,6 +58,23 @@ fn step(sub: SubActivity, hand: Hand, kind: StepKind) -> Step {
     Step { sub, hand, kind }
 }
 
+/// Carrying the held object back to `back` and setting it down, then a pause.
+fn put_back(out: &mut Vec<Step>, hand: Hand, back: [f64; 3]) {
+    out.push(step(
+        SubActivity::Moving,
+        hand,
+        StepKind::Move {
+            to: MoveTo::Above(back),
+        },
+    ));
+    out.push(step(
+        SubActivity::Placing,
+        hand,
+        StepKind::Place { at: back },
+    ));
+    out.push(step(SubActivity::Null, hand, StepKind::Null));
+}
+
 /// A reach for object `o` (grasping it or not).
 fn reach(out: &mut Vec<Step>, hand: Hand, o: usize, grasp: bool) {
     out.push(step(
@@ -104,15 +121,7 @@ fn drink_or_eat(out: &mut Vec<Step>, hand: Hand, o: usize, sub: SubActivity, sce
         },
     ));
     out.push(step(sub, hand, StepKind::Mouth));
-    out.push(step(
-        S::Moving,
-        hand,
-        StepKind::Move {
-            to: MoveTo::Above(back),
-        },
-    ));
-    out.push(step(S::Placing, hand, StepKind::Place { at: back }));
-    out.push(step(S::Null, hand, StepKind::Null));
+    put_back(out, hand, back);
 }
 
 /// The step sequence of one video. `scene` holds the activity's objects (see
@@ -157,15 +166,7 @@ pub(crate) fn plan(
                     },
                 ));
                 out.push(step(S::Pouring, h, StepKind::Pour { into: bowl }));
-                out.push(step(
-                    S::Moving,
-                    h,
-                    StepKind::Move {
-                        to: MoveTo::Above(back),
-                    },
-                ));
-                out.push(step(S::Placing, h, StepKind::Place { at: back }));
-                out.push(step(S::Null, h, StepKind::Null));
+                put_back(&mut out, h, back);
             }
         }
         Activity::TakingMedicine => {
@@ -188,15 +189,7 @@ pub(crate) fn plan(
                 out.push(step(S::Moving, h, StepKind::Move { to: MoveTo::Front }));
                 out.push(step(S::Closing, h, StepKind::Twist { open: false }));
             }
-            out.push(step(
-                S::Moving,
-                h,
-                StepKind::Move {
-                    to: MoveTo::Above(back),
-                },
-            ));
-            out.push(step(S::Placing, h, StepKind::Place { at: back }));
-            out.push(step(S::Null, h, StepKind::Null));
+            put_back(&mut out, h, back);
             drink_or_eat(&mut out, hand(rng), cup, S::Drinking, scene);
         }
         Activity::StackingObjects => {
@@ -245,15 +238,7 @@ pub(crate) fn plan(
                 },
             ));
             out.push(step(S::Cleaning, h, StepKind::Scrub { target: m }));
-            out.push(step(
-                S::Moving,
-                h,
-                StepKind::Move {
-                    to: MoveTo::Above(back),
-                },
-            ));
-            out.push(step(S::Placing, h, StepKind::Place { at: back }));
-            out.push(step(S::Null, h, StepKind::Null));
+            put_back(&mut out, h, back);
             door(&mut out, h, m, false);
         }
         Activity::TakingFood => {
