@@ -161,6 +161,41 @@ fn normalise(log_w: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
 }
 
 impl Posterior {
+    /// The same hypotheses with the likelihood raised to the power `beta` (a "tempered" or
+    /// power posterior): `log P_beta(h) = beta log L(h) + log prior(h) - log Z_beta`.
+    ///
+    /// Eq. 6.7 multiplies one policy factor per observed step, as if the deviations of a
+    /// demonstration from the policy mean were independent from step to step. When they are
+    /// correlated (smooth human motion: lag-1 correlation about 0.5 on CAD-120-like reaches),
+    /// the evidence is counted several times over and the posterior grows over-confident as
+    /// more is observed; `beta < 1`, chosen on training data, corrects for that. `beta = 1`
+    /// returns the posterior unchanged. O(|hypotheses|).
+    ///
+    /// Errors: `beta` not finite and positive ([`Error::InvalidParameter`]), or every
+    /// tempered hypothesis at zero probability.
+    pub fn tempered(&self, beta: f64) -> Result<Self> {
+        if !(beta.is_finite() && beta > 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "beta",
+                reason: format!("likelihood temperature must be finite and positive, got {beta}"),
+            });
+        }
+        let joint: Vec<f64> = self
+            .log_likelihood
+            .iter()
+            .zip(&self.log_prior)
+            .map(|(l, p)| beta * l + p)
+            .collect();
+        let (log_posterior, probabilities) = normalise(&joint)?;
+        Ok(Self {
+            hypotheses: self.hypotheses.clone(),
+            log_likelihood: self.log_likelihood.clone(),
+            log_prior: self.log_prior.clone(),
+            log_posterior,
+            probabilities,
+        })
+    }
+
     /// Index of the most probable hypothesis (the first on ties; 0 for an empty posterior).
     /// O(|hypotheses|).
     #[must_use]

@@ -112,6 +112,37 @@ fn true_hypothesis_wins_with_enough_observation() {
 }
 
 #[test]
+fn tempered_posterior_scales_the_likelihood_only() {
+    let (predictor, obs, candidates, _) = setup(11, 4, 2, 8);
+    let prior = DistancePrior::new(0.7, vec![0, 1]).unwrap();
+    let post = predictor.posterior(&obs, &candidates, &prior, &[]).unwrap();
+    let same = post.tempered(1.0).unwrap();
+    for (a, b) in same.probabilities.iter().zip(&post.probabilities) {
+        assert!((a - b).abs() < 1e-12, "beta = 1 changed {b} to {a}");
+    }
+    for beta in [0.5, 0.1, 3.0] {
+        let t = post.tempered(beta).unwrap();
+        let w: Vec<f64> = post
+            .log_likelihood
+            .iter()
+            .zip(&post.log_prior)
+            .map(|(l, p)| (beta * l + p).exp())
+            .collect();
+        let z: f64 = w.iter().sum();
+        for (a, b) in t.probabilities.iter().zip(&w) {
+            assert!((a - b / z).abs() < 1e-9, "beta {beta}: {a} vs {}", b / z);
+        }
+        assert_eq!(t.log_likelihood, post.log_likelihood);
+    }
+    // A smaller temperature flattens the posterior towards the prior.
+    let entropy = |p: &[f64]| -p.iter().filter(|x| **x > 0.0).map(|x| x * x.ln()).sum::<f64>();
+    assert!(entropy(&post.tempered(0.1).unwrap().probabilities) > entropy(&post.probabilities));
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(post.tempered(bad).is_err(), "beta {bad} accepted");
+    }
+}
+
+#[test]
 fn duration_is_inferred_from_remaining_distance() {
     let (predictor, obs, _, _) = setup(7, 3, 1, 4);
     let s = obs.current_state();

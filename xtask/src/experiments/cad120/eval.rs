@@ -14,7 +14,7 @@ use nalgebra::DMatrix;
 use rayon::prelude::*;
 
 use super::intent::{self, FullPrior};
-use super::{MODELS, Plan, START};
+use super::{MODELS, N_MODELS, Plan, START};
 
 /// Test and training segments (indices into the preprocessed segments).
 pub struct Split {
@@ -30,6 +30,9 @@ pub struct Models {
     pub markov: MarkovPrior,
     /// Distance-prior strength (per metre), chosen on the training data.
     pub alpha: f64,
+    /// Likelihood temperature of every LQR posterior (see `Posterior::tempered`), chosen on
+    /// the training data after `alpha`; 1 = eq. 6.7 as printed.
+    pub beta: f64,
     /// Per intention, the diagonal shift that made the fitted model usable at every duration
     /// (0: none needed; `inf`: projected onto the PSD cone).
     pub shifts: Vec<f64>,
@@ -42,6 +45,11 @@ pub struct RepResult {
     pub test_videos: usize,
     pub next_trajectories: usize,
     pub alpha: f64,
+    pub beta: f64,
+    /// Mean lag-1 autocorrelation of the policy residuals `a_t - mean_t(s_t)` of the test
+    /// segments under their true goal, duration and intention model (0 for independent
+    /// steps, as eq. 6.7 assumes).
+    pub residual_autocorrelation: f64,
     /// Model -> mean log-loss per curve fraction.
     pub current: BTreeMap<String, Vec<f64>>,
     pub next: BTreeMap<String, Vec<f64>>,
@@ -124,8 +132,8 @@ type SegmentPoints = (Vec<Option<Point>>, Vec<Option<usize>>);
 
 /// What one (segment, fraction) evaluation produced.
 struct Point {
-    current: [f64; 7],
-    next: Option<[f64; 7]>,
+    current: [f64; N_MODELS],
+    next: Option<[f64; N_MODELS]>,
     predicted: usize,
 }
 
@@ -336,6 +344,53 @@ impl Evaluator<'_> {
         Ok(best.1)
     }
 
+    /// The likelihood temperature: the grid value with the lowest mean log-loss of the true
+    /// target group under LQR + full prior on (up to 60) training segments at 20-80%
+    /// observed. The models were fitted on these segments, so the choice is, if anything,
+    /// too close to 1.
+    pub fn choose_beta(&self, train: &[usize], grid: &[f64]) -> Result<f64> {
+        let full = self.full_prior()?;
+        let mut cases = Vec::new();
+        for &i in train.iter().step_by((train.len() / 60).max(1)) {
+            let seg = &self.segments[i];
+            for f in [0.2, 0.4, 0.6, 0.8] {
+                let k = Self::steps_at(seg, f);
+                let Some(frame) = self.frame_at(seg, k) else {
+                    continue;
+                };
+                let cands =
+                    self.candidates(seg, frame, &Intention::candidates(seg.object_in_hand), 0)?;
+                let Some(g) = cands.group_index(self.true_key(seg)) else {
+                    continue;
+                };
+                let obs = intent::observation(
+                    seg.states.columns(0, k + 1).into_owned(),
+                    seg.actions.columns(0, k).into_owned(),
+                )?;
+                let post = intent::lqr_posterior(
+                    &self.models.predictor,
+                    &obs,
+                    &cands.list,
+                    &full,
+                    &self.history(seg),
+                )?;
+                cases.push((post, cands, g));
+            }
+        }
+        let mut best = (f64::INFINITY, 1.0);
+        for &beta in grid {
+            let mut total = 0.0;
+            for (post, cands, g) in &cases {
+                total -= cands.group_log_prob(&post.tempered(beta)?, *g);
+            }
+            let mean = total / cases.len().max(1) as f64;
+            if mean < best.0 {
+                best = (mean, beta);
+            }
+        }
+        Ok(best.1)
+    }
+
     /// Evaluates one segment at one fraction with ground-truth segmentation.
     fn point(&self, seg: &HandSegment, fraction: f64) -> Result<Option<Point>> {
         let k = Self::steps_at(seg, fraction);
@@ -355,16 +410,21 @@ impl Evaluator<'_> {
         let dist = intent::distance_prior(self.models.alpha)?;
         let full = self.full_prior()?;
         let p = &self.models.predictor;
+        let beta = self.models.beta;
         let lqr_flat = intent::lqr_posterior(p, &obs, &cands.list, &intent::flat(), &prev)?;
         let hyps = &lqr_flat.hypotheses;
-        let posts = [
+        let lqr_full = intent::lqr_posterior(p, &obs, &cands.list, &full, &prev)?;
+        // In `MODELS` order.
+        let posts: [_; N_MODELS] = [
             intent::prior_posterior(hyps, &state, &dist, &prev)?,
             intent::prior_posterior(hyps, &state, &self.models.markov, &prev)?,
             intent::prior_posterior(hyps, &state, &full, &prev)?,
-            lqr_flat.clone(),
-            intent::lqr_posterior(p, &obs, &cands.list, &dist, &prev)?,
-            intent::lqr_posterior(p, &obs, &cands.list, &self.models.markov, &prev)?,
-            intent::lqr_posterior(p, &obs, &cands.list, &full, &prev)?,
+            lqr_flat.tempered(beta)?,
+            intent::lqr_posterior(p, &obs, &cands.list, &dist, &prev)?.tempered(beta)?,
+            intent::lqr_posterior(p, &obs, &cands.list, &self.models.markov, &prev)?
+                .tempered(beta)?,
+            lqr_full.tempered(beta)?,
+            lqr_full,
         ];
         let current = std::array::from_fn(|m| -cands.group_log_prob(&posts[m], g));
         let predicted = cands.groups[cands.group_of[posts[6].argmax()]]
@@ -377,7 +437,7 @@ impl Evaluator<'_> {
                     Some(ng) => {
                         let nh = ncands.next_hypotheses();
                         let last = prev.last().copied().unwrap_or(START);
-                        let mut out = [0.0; 7];
+                        let mut out = [0.0; N_MODELS];
                         for (m, post) in posts.iter().enumerate() {
                             let probs = intent::next_target(
                                 post,
@@ -423,7 +483,8 @@ impl Evaluator<'_> {
             &cands.list,
             &self.full_prior()?,
             &self.history(seg),
-        )?;
+        )?
+        .tempered(self.models.beta)?;
         let best = post.argmax();
         Ok(Some((
             post.hypotheses[best].duration,
@@ -498,7 +559,8 @@ impl Evaluator<'_> {
             &cands.list,
             &self.full_prior()?,
             &prev,
-        )?;
+        )?
+        .tempered(self.models.beta)?;
         Ok(Some(
             cands.groups[cands.group_of[post.argmax()]]
                 .intention
@@ -523,6 +585,20 @@ impl Evaluator<'_> {
         let d = signed(duration) - signed(p.actions.ncols());
         let contiguous = p.end_frame + 1 == seg.start_frame && p.hand == seg.hand;
         Ok(Some((d, intention, contiguous.then_some(p))))
+    }
+
+    /// Mean over `test` segments of the lag-1 autocorrelation of the policy residuals under
+    /// each segment's true goal (its endpoint), duration and intention model.
+    fn residual_autocorrelation(&self, test: &[usize]) -> Result<f64> {
+        let mut values = Vec::new();
+        for &i in test {
+            let seg = &self.segments[i];
+            let model = &self.models.predictor.intentions()[seg.intention.index()].model;
+            if let Some(r) = intent::residual_autocorrelation(model, &seg.states, &seg.actions)? {
+                values.push(r);
+            }
+        }
+        Ok(values.iter().sum::<f64>() / values.len().max(1) as f64)
     }
 
     /// Runs the repetition: curves over `curve` fractions, the table at `table` fractions, and
@@ -555,12 +631,14 @@ impl Evaluator<'_> {
             test_trajectories: split.test.len(),
             test_videos: split.test_videos,
             alpha: self.models.alpha,
+            beta: self.models.beta,
+            residual_autocorrelation: self.residual_autocorrelation(&split.test)?,
             ..RepResult::default()
         };
         let nf = curve.len();
-        let mut cur = vec![[0.0; 7]; nf];
+        let mut cur = vec![[0.0; N_MODELS]; nf];
         let mut cur_n = vec![0usize; nf];
-        let mut nxt = vec![[0.0; 7]; nf];
+        let mut nxt = vec![[0.0; N_MODELS]; nf];
         let mut nxt_n = vec![0usize; nf];
         res.with_seg = vec![Vec::new(); table.len()];
         res.without_seg = vec![Vec::new(); table.len()];
@@ -597,7 +675,7 @@ impl Evaluator<'_> {
         }
         res.next_trajectories = has_next;
         for (m, (key, _)) in MODELS.iter().enumerate() {
-            let mean = |s: &[[f64; 7]], n: &[usize]| -> Vec<f64> {
+            let mean = |s: &[[f64; N_MODELS]], n: &[usize]| -> Vec<f64> {
                 s.iter()
                     .zip(n)
                     .map(|(v, &c)| if c > 0 { v[m] / c as f64 } else { f64::NAN })
@@ -634,7 +712,8 @@ impl Evaluator<'_> {
                     seg.actions.columns(0, k).into_owned(),
                 )?;
                 let post =
-                    intent::lqr_posterior(&self.models.predictor, &obs, &cands.list, &full, &prev)?;
+                    intent::lqr_posterior(&self.models.predictor, &obs, &cands.list, &full, &prev)?
+                        .tempered(self.models.beta)?;
                 let ncands = self.candidates(seg, frame, &Intention::ALL, 1)?;
                 let nh = ncands.next_hypotheses();
                 let probs = intent::next_target(

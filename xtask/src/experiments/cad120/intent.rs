@@ -6,7 +6,7 @@ use anyhow::{Context as _, Result, anyhow};
 use ilqr_intent::{
     Candidate, Demonstration, DistancePrior, FitParams, FitSpec, FlatPrior, Hypothesis,
     IntentionModel, LqrModel, MarkovPrior, Observation, Posterior, Predictor, Prior, PriorContext,
-    ProductPrior, average_step_distance, hand, log_likelihood_many,
+    Policy, ProductPrior, average_step_distance, hand, log_likelihood_many,
 };
 use nalgebra::{DMatrix, DVector};
 
@@ -130,6 +130,30 @@ fn stabilise(model: &LqrModel, horizon: usize, demos: &[Demonstration]) -> Resul
         Some(sh) if ll(&sh.0) >= ll(&projected.0) => sh,
         _ => projected,
     })
+}
+
+/// Lag-1 autocorrelation of the policy residuals `e_t = a_t - mean_t(s_t)` of a whole
+/// segment (`states` n x (T+1), `actions` m x T) under `model` with the goal at its endpoint
+/// and duration `T`: `sum_t e_t . e_{t+1} / sum_t |e_t|^2`. `None` for segments under 3 steps.
+pub fn residual_autocorrelation(
+    model: &LqrModel,
+    states: &DMatrix<f64>,
+    actions: &DMatrix<f64>,
+) -> Result<Option<f64>> {
+    let t = actions.ncols();
+    if t < 3 || states.ncols() != t + 1 {
+        return Ok(None);
+    }
+    let end = states.column(t);
+    let policy = Policy::new(model, t, &hand::goal([end[0], end[1], end[2]]))?;
+    let mut residuals = Vec::with_capacity(t);
+    for tau in 0..t {
+        let mean = policy.mean(tau, &states.column(tau).into_owned())?;
+        residuals.push(actions.column(tau) - mean);
+    }
+    let den: f64 = residuals.iter().map(DVector::norm_squared).sum();
+    let num: f64 = residuals.windows(2).map(|w| w[0].dot(&w[1])).sum();
+    Ok((den > 0.0).then(|| num / den))
 }
 
 /// The predictor over the fitted models, precomputed to `max_horizon` steps.

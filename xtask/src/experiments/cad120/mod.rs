@@ -7,7 +7,7 @@ mod eval;
 mod intent;
 mod report;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
 use anyhow::{Context as _, Result, anyhow, bail};
@@ -37,6 +37,10 @@ const MARKOV_SMOOTHING: f64 = 0.1;
 const TARGET_RIDGE: f64 = 1e-4;
 /// Strengths of the distance prior tried on the training data (per metre).
 const ALPHA_GRID: [f64; 7] = [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0];
+/// Share of the training videos held out to choose the prior strength and the temperature.
+const CALIBRATION_FRACTION: f64 = 0.3;
+/// Likelihood temperatures tried (1 = eq. 6.7 as printed).
+const BETA_GRID: [f64; 8] = [1.0, 0.5, 0.25, 0.1, 0.05, 0.02, 0.01, 0.005];
 /// Observed fractions of the log-loss curves (the table's are a subset).
 const CURVE_FRACTIONS: [f64; 10] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
 /// Observed fractions of Table 6.I.
@@ -95,7 +99,7 @@ impl Plan {
 }
 
 /// The model keys, in report order, with their labels.
-pub const MODELS: [(&str, &str); 7] = [
+pub const MODELS: [(&str, &str); N_MODELS] = [
     ("distance_prior", "distance prior"),
     ("activity_prior", "activity (Markov) prior"),
     ("full_prior", "full prior"),
@@ -103,7 +107,12 @@ pub const MODELS: [(&str, &str); 7] = [
     ("lqr_distance", "LQR + distance"),
     ("lqr_activity", "LQR + activity"),
     ("lqr_full", "LQR + full prior"),
+    ("lqr_full_untempered", "LQR + full prior, untempered"),
 ];
+
+/// Number of predictors compared. The LQR rows but the last use the likelihood temperature
+/// chosen on training data; the last is eq. 6.7 as printed.
+pub const N_MODELS: usize = 8;
 
 /// Where the data came from.
 fn data(ctx: &Context, plan: &Plan) -> Result<(Dataset, &'static str, String)> {
@@ -185,6 +194,52 @@ fn split(segments: &[HandSegment], videos: usize, fraction: f64, seed: u64) -> R
     })
 }
 
+/// A seeded split of the training segments `train` by video: about `fraction` of their
+/// videos for calibration (`test`), skipping any video whose removal would leave an
+/// intention without a segment to fit on.
+fn calibration_split(
+    segments: &[HandSegment],
+    train: &[usize],
+    fraction: f64,
+    seed: u64,
+) -> Result<Split> {
+    let mut videos: Vec<usize> = train.iter().map(|&i| segments[i].video).collect();
+    videos.sort_unstable();
+    videos.dedup();
+    videos.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0xca1b));
+    let want = ((fraction * videos.len() as f64).round() as usize).max(1);
+    let mut left: BTreeMap<Intention, usize> = BTreeMap::new();
+    for &i in train {
+        *left.entry(segments[i].intention).or_default() += 1;
+    }
+    let mut held: BTreeSet<usize> = BTreeSet::new();
+    for v in videos {
+        if held.len() == want {
+            break;
+        }
+        let mut after = left.clone();
+        for &i in train.iter().filter(|&&i| segments[i].video == v) {
+            if let Some(c) = after.get_mut(&segments[i].intention) {
+                *c -= 1;
+            }
+        }
+        if after.values().all(|&c| c > 0) {
+            left = after;
+            held.insert(v);
+        }
+    }
+    if held.is_empty() {
+        bail!("no training video can be held out for calibration without losing an intention");
+    }
+    let (test, fit): (Vec<usize>, Vec<usize>) =
+        train.iter().partition(|&&i| held.contains(&segments[i].video));
+    Ok(Split {
+        train: fit,
+        test,
+        test_videos: held.len(),
+    })
+}
+
 /// Trains everything one repetition needs.
 fn train(
     pre_segments: &[HandSegment],
@@ -234,6 +289,7 @@ fn train(
             targets,
             markov,
             alpha: 1.0,
+            beta: 1.0,
             shifts,
         },
         train_seconds,
@@ -286,16 +342,30 @@ impl Experiment for Cad120 {
                 seed,
             )?;
             let (mut models, train_seconds) = train(&pre.segments, &sp, pre.dt, &plan, seed)?;
-            let alpha = eval::Evaluator {
-                dataset: &dataset,
-                segments: &pre.segments,
-                models: &models,
-                plan: &plan,
-                dt: pre.dt,
-                seed,
-            }
-            .choose_alpha(&sp.train, &ALPHA_GRID)?;
+            // The prior strength and the likelihood temperature are chosen on held-out
+            // training videos, with models fitted on the rest: in-sample, the LQR likelihood
+            // looks better than it is on new data and the temperature would come out too high.
+            let cal = calibration_split(&pre.segments, &sp.train, CALIBRATION_FRACTION, seed)?;
+            let (mut cal_models, _) = train(&pre.segments, &cal, pre.dt, &plan, seed)?;
+            let calibration = |models: &Models, beta: bool| -> Result<f64> {
+                let ev = eval::Evaluator {
+                    dataset: &dataset,
+                    segments: &pre.segments,
+                    models,
+                    plan: &plan,
+                    dt: pre.dt,
+                    seed,
+                };
+                if beta {
+                    ev.choose_beta(&cal.test, &BETA_GRID)
+                } else {
+                    ev.choose_alpha(&cal.test, &ALPHA_GRID)
+                }
+            };
+            let alpha = calibration(&cal_models, false)?;
+            cal_models.alpha = alpha;
             models.alpha = alpha;
+            models.beta = calibration(&cal_models, true)?;
             let ev = eval::Evaluator {
                 dataset: &dataset,
                 segments: &pre.segments,
@@ -410,6 +480,8 @@ impl Experiment for Cad120 {
             "test_trajectories_per_repetition": reps.iter().map(|r| r.test_trajectories).collect::<Vec<_>>(),
             "test_videos_per_repetition": reps.iter().map(|r| r.test_videos).collect::<Vec<_>>(),
             "distance_alpha_per_repetition": reps.iter().map(|r| r.alpha).collect::<Vec<_>>(),
+            "likelihood_temperature_per_repetition": reps.iter().map(|r| r.beta).collect::<Vec<_>>(),
+            "residual_lag1_autocorrelation_per_repetition": reps.iter().map(|r| r.residual_autocorrelation).collect::<Vec<_>>(),
             "stabilising_shift_per_repetition": reps.iter().map(|r| r.shifts.iter().map(|x| if x.is_finite() { json!(x) } else { json!("projected") }).collect::<Vec<_>>()).collect::<Vec<_>>(),
             "observed_fractions": CURVE_FRACTIONS,
             "table_fractions": TABLE_FRACTIONS,

@@ -260,7 +260,7 @@ pub fn markdown(m: &MarkdownInput<'_>) -> String {
     }
     let _ = writeln!(
         s,
-        "\nSetup: {} seeded repetitions (split, fit, candidate targets); {} target samples per (intention, anchor) group; fit {} iterations of accelerated Adagrad, L1 {}; every frame_step = {} frames (dt = {:.3} s); distance-prior strength chosen on training data per repetition (alpha = {}). Evaluations skipped (true target object not tracked): {}.\n",
+        "\nSetup: {} seeded repetitions (split, fit, candidate targets); {} target samples per (intention, anchor) group; fit {} iterations of accelerated Adagrad, L1 {}; every frame_step = {} frames (dt = {:.3} s); distance-prior strength and likelihood temperature chosen per repetition on held-out training videos with models fitted on the rest (alpha = {}; beta = {}). Evaluations skipped (true target object not tracked): {}.\n",
         m.reps.len(),
         m.plan.samples_per_group,
         m.plan.fit_iterations,
@@ -270,6 +270,11 @@ pub fn markdown(m: &MarkdownInput<'_>) -> String {
         m.reps
             .iter()
             .map(|r| format!("{}", r.alpha))
+            .collect::<Vec<_>>()
+            .join(", "),
+        m.reps
+            .iter()
+            .map(|r| format!("{}", r.beta))
             .collect::<Vec<_>>()
             .join(", "),
         m.reps.iter().map(|r| r.skipped).sum::<usize>()
@@ -308,6 +313,13 @@ pub fn markdown(m: &MarkdownInput<'_>) -> String {
             fmt_t(t("activity_prior_mean_logloss"))
         );
     }
+    let rho = m.reps.iter().map(|r| r.residual_autocorrelation).sum::<f64>()
+        / m.reps.len().max(1) as f64;
+    let _ = writeln!(
+        s,
+        "Why the LQR rows are tempered: eq. 6.7 multiplies one policy factor per observed step, as if each step's deviation from the policy mean were independent. Under each test segment's true goal, duration and intention model the deviations have a mean lag-1 autocorrelation of {rho:.2} here (0 if independent; for an AR(1) process the evidence is then over-counted about {:.1}-fold), so the untempered posterior grows more confident, and more often confidently wrong, as more is observed (the untempered row). The LQR rows above use `Posterior::tempered(beta)`, the likelihood raised to the power beta chosen on held-out training videos (a power posterior; beta = 1 is eq. 6.7 as printed).\n",
+        (1.0 + rho) / (1.0 - rho).max(1e-9)
+    );
     let beats = m.summary.beats_per_fraction();
     let failing: Vec<String> = m
         .summary
@@ -325,6 +337,24 @@ pub fn markdown(m: &MarkdownInput<'_>) -> String {
         } else {
             format!("does not hold at {}", failing.join(", "))
         }
+    );
+    let diffs: Vec<String> = (0..m.summary.curve_fractions.len())
+        .map(|fi| {
+            let d: Vec<f64> = m
+                .reps
+                .iter()
+                .filter_map(|r| {
+                    Some(r.current.get("lqr_full")?.get(fi)? - r.current.get("full_prior")?.get(fi)?)
+                })
+                .collect();
+            let (mean, se) = mean_se(&d);
+            format!("{mean:+.3} ± {se:.3}")
+        })
+        .collect();
+    let _ = writeln!(
+        s,
+        "LQR + full prior minus the full prior alone, current-target log-loss per fraction (nats; mean ± standard error over repetitions, paired): {}.\n",
+        diffs.join(", ")
     );
     for (si, (seg, title)) in [
         ("with_segmentation", "with ground-truth segmentation"),
