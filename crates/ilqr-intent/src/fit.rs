@@ -172,6 +172,32 @@ pub struct FittedModel {
     pub backoffs: usize,
 }
 
+/// One evaluation of a fit objective at a packed parameter vector (see
+/// [`ValidFitParams::descend`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// The regularised objective to minimise (e.g. negative log-likelihood per step + L1).
+    pub objective: f64,
+    /// The total log-likelihood at the point (reported, not optimised directly).
+    pub log_likelihood: f64,
+    /// The gradient of the smooth part of the objective (without the L1 term), one entry
+    /// per parameter.
+    pub gradient: Vec<f64>,
+}
+
+/// The outcome of [`ValidFitParams::descend`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Descent {
+    /// The returned packed parameters.
+    pub theta: Vec<f64>,
+    /// The total log-likelihood at `theta` on all demonstrations.
+    pub log_likelihood: f64,
+    /// The objective at each iteration's look-ahead point (on the minibatch when batching).
+    pub trace: Vec<f64>,
+    /// Iterations whose look-ahead point failed to evaluate and was backed off.
+    pub backoffs: usize,
+}
+
 /// Parameter vector <-> matrices.
 struct Layout<'a> {
     spec: &'a FitSpec,
@@ -313,7 +339,9 @@ fn feature_scales(
         .collect()
 }
 
-fn clip_psd(m: &mut DMatrix<f64>) {
+/// Projects a symmetric matrix onto the positive semi-definite cone in the Frobenius norm
+/// (eigenvalues clipped at 0; left unchanged when already PSD). O(dim^3).
+pub fn clip_psd(m: &mut DMatrix<f64>) {
     let eig = m.clone().symmetric_eigen();
     if eig.eigenvalues.min() >= 0.0 {
         return;
@@ -363,39 +391,84 @@ impl ValidFitParams {
         let all = DemoStats::new(spec.initial(), demos)?;
         let layout = Layout::new(spec, demos, p.min_action_eigenvalue);
         let pass_horizon = p.check_horizon.unwrap_or(0).max(all.horizon());
+        let theta = layout.pack(spec.initial.m(), spec.initial.m_f());
+        let run = self.descend(
+            theta,
+            demos.len(),
+            &all,
+            |indices| {
+                let batch: Vec<&Demonstration> = indices.iter().map(|&i| &demos[i]).collect();
+                DemoStats::from_refs(spec.initial(), &batch)
+            },
+            |x| layout.project(x),
+            |set, theta| {
+                evaluate(&layout, theta, set, p.l1, pass_horizon).map(
+                    |(objective, log_likelihood, gradient)| Evaluation {
+                        objective,
+                        log_likelihood,
+                        gradient,
+                    },
+                )
+            },
+        )?;
+        Ok(FittedModel {
+            model: layout.model(&run.theta)?,
+            log_likelihood: run.log_likelihood,
+            steps: all.steps(),
+            trace: run.trace,
+            backoffs: run.backoffs,
+        })
+    }
+
+    /// The fit's optimisation loop, for any objective over `count` demonstrations in packed
+    /// parameters (what [`Self::fit`] runs; public so that extended models, e.g. with
+    /// waypoint costs, fit the same way).
+    ///
+    /// `theta` is projected, then each of the `iterations` takes the Nesterov look-ahead,
+    /// evaluates it on all demonstrations (`all`) or on a minibatch (`subset` of shuffled
+    /// indices, seeded by `seed`, when `0 < batch_size < count`), backs off towards the last
+    /// point that evaluated when an evaluation fails (the point left the domain, e.g. some
+    /// `C_aa` not positive definite; up to 40 halvings, then the error is returned), and takes
+    /// one proximal Adagrad step ([`AcceleratedAdagrad`]), dropping the momentum whenever the
+    /// full-batch objective rises. Returns the best full-batch look-ahead point (or, when
+    /// batching, the last iterate evaluated on `all`). Work: `iterations` evaluations plus
+    /// back-offs, one `subset` call per minibatch.
+    pub fn descend<S, E: From<Error>>(
+        &self,
+        mut theta: Vec<f64>,
+        count: usize,
+        all: &S,
+        mut subset: impl FnMut(&[usize]) -> std::result::Result<S, E>,
+        project: impl Fn(&mut [f64]),
+        evaluate: impl Fn(&S, &[f64]) -> std::result::Result<Evaluation, E>,
+    ) -> std::result::Result<Descent, E> {
+        let p = &self.0;
         let mut backoffs = 0;
-        let mut project = |x: &mut [f64]| layout.project(x);
-        let mut theta = layout.pack(spec.initial.m(), spec.initial.m_f());
+        let mut project = |x: &mut [f64]| project(x);
         project(&mut theta);
         let mut opt = AcceleratedAdagrad::new(&theta, p.learning_rate, p.momentum, p.l1)?;
         let mut good = theta.clone();
-        let full = p.batch_size == 0 || p.batch_size >= demos.len();
-        let mut order: Vec<usize> = (0..demos.len()).collect();
+        let full = p.batch_size == 0 || p.batch_size >= count;
+        let mut order: Vec<usize> = (0..count).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
-        let mut cursor = demos.len();
-        let mut batch: Vec<&Demonstration> = Vec::with_capacity(p.batch_size);
-        let mut batch_stats: Option<DemoStats> = None;
+        let mut cursor = count;
+        let mut batch: Option<S> = None;
         let mut best: Option<(f64, f64, Vec<f64>)> = None;
         let mut trace = Vec::with_capacity(p.iterations);
         for _ in 0..p.iterations {
-            let set: &DemoStats = if full {
-                &all
+            let set: &S = if full {
+                all
             } else {
-                if cursor + p.batch_size > demos.len() {
+                if cursor + p.batch_size > count {
                     order.shuffle(&mut rng);
                     cursor = 0;
                 }
-                batch.clear();
-                batch.extend(
-                    order[cursor..cursor + p.batch_size]
-                        .iter()
-                        .map(|&i| &demos[i]),
-                );
+                let chosen = &order[cursor..cursor + p.batch_size];
                 cursor += p.batch_size;
-                batch_stats.insert(DemoStats::from_refs(spec.initial(), &batch)?)
+                batch.insert(subset(chosen)?)
             };
             let mut y = opt.look_ahead(&theta, &mut project)?;
-            let mut evaluated = evaluate(&layout, &y, set, p.l1, pass_horizon);
+            let mut evaluated = evaluate(set, &y);
             if evaluated.is_err() {
                 backoffs += 1;
                 // The point left the domain (some C_aa not positive definite): drop the
@@ -403,7 +476,7 @@ impl ValidFitParams {
                 opt.reset_momentum(&theta)?;
                 y.clone_from(&theta);
                 for _ in 0..40 {
-                    evaluated = evaluate(&layout, &y, set, p.l1, pass_horizon);
+                    evaluated = evaluate(set, &y);
                     if evaluated.is_ok() {
                         break;
                     }
@@ -414,7 +487,11 @@ impl ValidFitParams {
                 theta.clone_from(&y);
                 opt.reset_momentum(&theta)?;
             }
-            let (objective, ll, dir) = evaluated?;
+            let Evaluation {
+                objective,
+                log_likelihood: ll,
+                gradient: dir,
+            } = evaluated?;
             good.clone_from(&y);
             // Adaptive restart (O'Donoghue & Candes 2015): when the full-batch objective
             // rises, the momentum is carrying the iterate uphill; drop it.
@@ -431,13 +508,11 @@ impl ValidFitParams {
         let (log_likelihood, theta) = if let Some((_, ll, y)) = best {
             (ll, y)
         } else {
-            let (_, ll, _) = evaluate(&layout, &theta, &all, p.l1, pass_horizon)?;
-            (ll, theta)
+            (evaluate(all, &theta)?.log_likelihood, theta)
         };
-        Ok(FittedModel {
-            model: layout.model(&theta)?,
+        Ok(Descent {
+            theta,
             log_likelihood,
-            steps: all.steps(),
             trace,
             backoffs,
         })

@@ -16,14 +16,15 @@ pub mod sample;
 
 pub use demo::{Demonstration, average_step_distance};
 pub use error::{Definiteness, Error, Result};
-pub use fit::{FitParams, FitSpec, FittedModel, ValidFitParams};
+pub use fit::{Descent, Evaluation, FitParams, FitSpec, FittedModel, ValidFitParams};
 pub use gradient::{Gradient, gradient};
 pub use likelihood::{log_likelihood, log_likelihood_many, prefix_log_likelihood};
 pub use model::{Dynamics, LqrModel, Mask};
-pub use moments::Moments;
+pub use moments::{Moments, propagate_moments};
 pub use optim::AcceleratedAdagrad;
 pub use predict::{Candidate, IntentionModel, Observation, Posterior, Predictor};
 pub use prior::{
     DistancePrior, FlatPrior, Hypothesis, MarkovPrior, Prior, PriorContext, ProductPrior,
 };
-pub use recursion::{LinearPass, Policy, QuadraticPass};
+pub use recursion::{LinearGaussianPolicy, LinearPass, Policy, QuadraticPass, Step};
+pub use sample::sample_trajectory;

@@ -10,7 +10,8 @@ use crate::error::{Definiteness, Error, Result};
 /// Relative tolerance for symmetry and semi-definiteness checks.
 pub(crate) const SYMMETRY_TOLERANCE: f64 = 1e-9;
 
-pub(crate) fn check_shape(what: &str, m: &DMatrix<f64>, rows: usize, cols: usize) -> Result<()> {
+/// [`Error::Shape`] naming `what` unless `m` is `rows x cols`. O(1).
+pub fn check_shape(what: &str, m: &DMatrix<f64>, rows: usize, cols: usize) -> Result<()> {
     if m.nrows() == rows && m.ncols() == cols {
         Ok(())
     } else {
@@ -24,7 +25,8 @@ pub(crate) fn check_shape(what: &str, m: &DMatrix<f64>, rows: usize, cols: usize
     }
 }
 
-pub(crate) fn check_len(what: &str, v: &DVector<f64>, len: usize) -> Result<()> {
+/// [`Error::Shape`] naming `what` unless `v` has length `len`. O(1).
+pub fn check_len(what: &str, v: &DVector<f64>, len: usize) -> Result<()> {
     if v.len() == len {
         Ok(())
     } else {
@@ -38,7 +40,9 @@ pub(crate) fn check_len(what: &str, v: &DVector<f64>, len: usize) -> Result<()> 
     }
 }
 
-pub(crate) fn check_finite<R: nalgebra::Dim, C: nalgebra::Dim, S>(
+/// [`Error::NonFinite`] naming `what` and the first offending entry unless every entry of `m`
+/// is finite. O(rows cols).
+pub fn check_finite<R: nalgebra::Dim, C: nalgebra::Dim, S>(
     what: &str,
     m: &nalgebra::Matrix<f64, R, C, S>,
 ) -> Result<()>
@@ -59,7 +63,11 @@ where
     Ok(())
 }
 
-pub(crate) fn check_symmetric(what: &str, m: &DMatrix<f64>) -> Result<()> {
+/// [`Error::NotSymmetric`] naming `what` and the worst entry unless `m` is symmetric up to a
+/// relative tolerance of 1e-9 (of `1 + max |m_ij|`); [`Error::Shape`] if `m` is not square.
+/// O(dim^2).
+pub fn check_symmetric(what: &str, m: &DMatrix<f64>) -> Result<()> {
+    check_shape(what, m, m.nrows(), m.nrows())?;
     let scale = 1.0 + m.amax();
     let mut worst = (0, 0, 0.0);
     for i in 0..m.nrows() {
@@ -81,15 +89,24 @@ pub(crate) fn check_symmetric(what: &str, m: &DMatrix<f64>) -> Result<()> {
     Ok(())
 }
 
-/// Smallest eigenvalue of a symmetric matrix (`+inf` for an empty one).
-pub(crate) fn min_eigenvalue(m: &DMatrix<f64>) -> f64 {
+/// Smallest eigenvalue of a symmetric matrix (`+inf` for an empty one, NaN for a non-square
+/// one). O(dim^3).
+#[must_use]
+pub fn min_eigenvalue(m: &DMatrix<f64>) -> f64 {
     if m.is_empty() {
         return f64::INFINITY;
+    }
+    if !m.is_square() {
+        return f64::NAN;
     }
     m.clone().symmetric_eigenvalues().min()
 }
 
-pub(crate) fn check_psd(what: &str, m: &DMatrix<f64>) -> Result<()> {
+/// [`Error::NotPositiveDefinite`] (semi-definite kind) naming `what` unless the symmetric `m`
+/// has no eigenvalue below `-1e-9 (1 + max |m_ij|)`; [`Error::Shape`] if `m` is not square.
+/// O(dim^3).
+pub fn check_psd(what: &str, m: &DMatrix<f64>) -> Result<()> {
+    check_shape(what, m, m.nrows(), m.nrows())?;
     let lo = min_eigenvalue(m);
     if lo < -SYMMETRY_TOLERANCE * (1.0 + m.amax()) {
         return Err(Error::NotPositiveDefinite {

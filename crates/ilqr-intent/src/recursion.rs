@@ -14,24 +14,185 @@ use std::f64::consts::PI;
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 use crate::error::{Definiteness, Error, Result};
-use crate::model::{LqrModel, check_finite, check_len, min_eigenvalue, stack};
+use crate::model::{
+    Dynamics, LqrModel, check_finite, check_len, check_shape, min_eigenvalue, stack,
+};
 
-/// One backward step at `k` steps to go.
+/// One step of the soft backward recursion at `k` steps to go: the quadratic terms that
+/// define the policy there, `pi_k(a | s) = N(a; K_k s + k_k, C_aa^{-1})` (eq. 6.4 in cost form).
+///
+/// [`QuadraticPass`] is a sequence of these; [`Step::quadratic`] and [`Step::linear`] are its
+/// two halves, public so that models with time-varying state costs (e.g. waypoints, ch. 7) can
+/// run the same recursion with their own additions to `D_k` and `G_k` between steps.
 #[derive(Debug, Clone)]
-pub(crate) struct Step {
+pub struct Step {
     /// `C_aa = M_aa + B^T D_{k-1} B`: the policy's precision.
-    pub c_aa: DMatrix<f64>,
-    pub chol: Cholesky<f64, Dyn>,
+    pub(crate) c_aa: DMatrix<f64>,
+    pub(crate) chol: Cholesky<f64, Dyn>,
     /// `C_aa^{-1}`: the policy's covariance.
-    pub cov: DMatrix<f64>,
+    pub(crate) cov: DMatrix<f64>,
     /// `K_k = -C_aa^{-1} C_as`.
-    pub gain: DMatrix<f64>,
+    pub(crate) gain: DMatrix<f64>,
     /// `K_k^T`.
-    pub gain_t: DMatrix<f64>,
+    pub(crate) gain_t: DMatrix<f64>,
     /// `A + B K_k`: the closed-loop state matrix.
-    pub closed: DMatrix<f64>,
+    pub(crate) closed: DMatrix<f64>,
     /// `log |C_aa|`.
-    pub log_det: f64,
+    pub(crate) log_det: f64,
+}
+
+impl Step {
+    /// The quadratic half of one backward step from the next value Hessian `d_next = D_{k-1}`
+    /// (`n x n`): `C = M + [B A]^T D_{k-1} [B A]`, the gain `K_k = -C_aa^{-1} C_as`, the
+    /// covariance `C_aa^{-1}`, and `D_k = C_ss + C_as^T K_k` (the Schur complement of `C_aa`),
+    /// returned beside the step. `k` only names the step in errors. O((m+n)^3).
+    ///
+    /// [`Error::Shape`] for a wrong `d_next`, [`Error::NotPositiveDefinite`] if `C_aa` is not
+    /// positive definite, [`Error::Numerical`] if `D_k` or `log |C_aa|` is not finite.
+    pub fn quadratic(
+        model: &LqrModel,
+        d_next: &DMatrix<f64>,
+        k: usize,
+    ) -> Result<(Self, DMatrix<f64>)> {
+        let (n, na) = (model.state_dim(), model.action_dim());
+        check_shape("next value Hessian D", d_next, n, n)?;
+        let (a, b, m) = (model.dynamics().a(), model.dynamics().b(), model.m());
+        let maa = m.view((0, 0), (na, na));
+        let mas = m.view((0, na), (na, n));
+        let mss = m.view((na, na), (n, n));
+        let mut btd = DMatrix::zeros(na, n);
+        let mut atd = DMatrix::zeros(n, n);
+        btd.gemm_tr(1.0, b, d_next, 0.0);
+        atd.gemm_tr(1.0, a, d_next, 0.0);
+        let mut c_aa = maa.into_owned();
+        c_aa.gemm(1.0, &btd, b, 1.0);
+        let mut c_as = mas.into_owned();
+        c_as.gemm(1.0, &btd, a, 1.0);
+        let mut c_ss = mss.into_owned();
+        c_ss.gemm(1.0, &atd, a, 1.0);
+        symmetrize(&mut c_aa);
+        let Some(chol) = c_aa.clone().cholesky() else {
+            return Err(Error::NotPositiveDefinite {
+                what: format!("C_aa at {k} steps to go"),
+                kind: Definiteness::Definite,
+                min_eigenvalue: min_eigenvalue(&c_aa),
+            });
+        };
+        let mut gain = chol.solve(&c_as);
+        gain.neg_mut();
+        // D_k = C_ss + C_as^T K_k (the Schur complement of C_aa).
+        let mut dk = c_ss;
+        dk.gemm_tr(1.0, &c_as, &gain, 1.0);
+        symmetrize(&mut dk);
+        let mut closed = a.clone();
+        closed.gemm(1.0, b, &gain, 1.0);
+        let cov = chol.inverse();
+        let log_det = 2.0
+            * chol
+                .l_dirty()
+                .diagonal()
+                .iter()
+                .map(|x| x.ln())
+                .sum::<f64>();
+        if !log_det.is_finite() || dk.iter().any(|x| !x.is_finite()) {
+            return Err(Error::Numerical {
+                what: format!("backward recursion at {k} steps to go"),
+            });
+        }
+        let step = Self {
+            c_aa,
+            chol,
+            cov,
+            gain_t: gain.transpose(),
+            gain,
+            closed,
+            log_det,
+        };
+        Ok((step, dk))
+    }
+
+    /// The linear half of the step: from the next value gradient `g_next = G_{k-1}` (length
+    /// `n`) and constant `c_next = c_{k-1}`, with `noise = (1/2) tr(D_{k-1} Sigma)` (the same
+    /// for every goal, so callers compute it once), returns the feed-forward term
+    /// `k_k = -C_aa^{-1} F_a`, `F_a = B^T G_{k-1}`, the value gradient
+    /// `G_k = (A + B K_k)^T G_{k-1}` and the value constant
+    /// `c_k = c_{k-1} + noise + (1/2) F_a^T k_k - (m/2) log 2 pi + (1/2) log |C_aa|`.
+    /// O(n^2 + mn + m^2).
+    ///
+    /// [`Error::Shape`] if `g_next` or `dynamics` do not have the step's dimensions.
+    pub fn linear(
+        &self,
+        dynamics: &Dynamics,
+        g_next: &DVector<f64>,
+        c_next: f64,
+        noise: f64,
+    ) -> Result<(DVector<f64>, DVector<f64>, f64)> {
+        let (na, n) = self.gain.shape();
+        check_shape("B", dynamics.b(), n, na)?;
+        check_len("next value gradient G", g_next, n)?;
+        let mut fa = DVector::zeros(na);
+        fa.gemv_tr(1.0, dynamics.b(), g_next, 0.0);
+        let mut f = self.chol.solve(&fa);
+        f.neg_mut();
+        let mut gk = DVector::zeros(n);
+        gk.gemv_tr(1.0, &self.closed, g_next, 0.0);
+        // V constant: q - (1/2) F_a^T C_aa^{-1} F_a - (m/2) log 2 pi + (1/2) log |C_aa|.
+        let ck = c_next + noise + 0.5 * fa.dot(&f) - half_log_2pi(na) + 0.5 * self.log_det;
+        Ok((f, gk, ck))
+    }
+
+    /// The feedback gain `K_k` (`m x n`).
+    #[must_use]
+    pub fn gain(&self) -> &DMatrix<f64> {
+        &self.gain
+    }
+
+    /// The policy covariance `C_aa^{-1}` (`m x m`).
+    #[must_use]
+    pub fn covariance(&self) -> &DMatrix<f64> {
+        &self.cov
+    }
+
+    /// The policy precision `C_aa` (`m x m`).
+    #[must_use]
+    pub fn precision(&self) -> &DMatrix<f64> {
+        &self.c_aa
+    }
+
+    /// The closed-loop state matrix `A + B K_k` (`n x n`).
+    #[must_use]
+    pub fn closed_loop(&self) -> &DMatrix<f64> {
+        &self.closed
+    }
+
+    /// `log |C_aa|`.
+    #[must_use]
+    pub fn log_det(&self) -> f64 {
+        self.log_det
+    }
+
+    /// `log N(r; 0, C_aa^{-1})` of a residual `r = a - K_k s - k_k` (length `m`): the exact
+    /// `log pi_k(a | s)`. [`Error::Shape`] on a wrong length. O(m^2).
+    pub fn log_density(&self, r: &DVector<f64>) -> Result<f64> {
+        check_len("action residual", r, self.c_aa.nrows())?;
+        Ok(log_gaussian(self, r))
+    }
+}
+
+/// A time-varying linear-Gaussian policy `pi_t(a | s) = N(a; K_t s + k_t, C_t^{-1})`,
+/// `t < T`, over linear-Gaussian dynamics: what forward moment propagation
+/// ([`crate::moments::propagate_moments`]) and sampling ([`crate::sample::sample_trajectory`])
+/// need. [`Policy`] implements it; so can models with extra time-varying costs.
+pub trait LinearGaussianPolicy {
+    /// The dynamics the policy acts on.
+    fn dynamics(&self) -> &Dynamics;
+    /// The horizon `T`.
+    fn horizon(&self) -> usize;
+    /// The goal `s_G` (carried by sampled demonstrations).
+    fn goal(&self) -> &DVector<f64>;
+    /// The backward step and the feed-forward term `k_t` in force at time `t`; `None` for
+    /// `t >= T`.
+    fn step_at(&self, t: usize) -> Option<(&Step, &DVector<f64>)>;
 }
 
 /// The goal-independent part of the backward pass up to a horizon: `D_k` for
@@ -62,65 +223,13 @@ impl QuadraticPass {
                 reason: "must be at least 1".into(),
             });
         }
-        let (n, na) = (model.state_dim(), model.action_dim());
-        let (a, b, m) = (model.dynamics().a(), model.dynamics().b(), model.m());
-        let maa = m.view((0, 0), (na, na));
-        let mas = m.view((0, na), (na, n));
-        let mss = m.view((na, na), (n, n));
         let mut d = Vec::with_capacity(horizon + 1);
         d.push(model.m_f().clone());
         let mut steps = Vec::with_capacity(horizon);
-        let mut btd = DMatrix::zeros(na, n);
-        let mut atd = DMatrix::zeros(n, n);
         for k in 1..=horizon {
-            let dn = &d[k - 1];
-            btd.gemm_tr(1.0, b, dn, 0.0);
-            atd.gemm_tr(1.0, a, dn, 0.0);
-            let mut c_aa = maa.into_owned();
-            c_aa.gemm(1.0, &btd, b, 1.0);
-            let mut c_as = mas.into_owned();
-            c_as.gemm(1.0, &btd, a, 1.0);
-            let mut c_ss = mss.into_owned();
-            c_ss.gemm(1.0, &atd, a, 1.0);
-            symmetrize(&mut c_aa);
-            let Some(chol) = c_aa.clone().cholesky() else {
-                return Err(Error::NotPositiveDefinite {
-                    what: format!("C_aa at {k} steps to go"),
-                    kind: Definiteness::Definite,
-                    min_eigenvalue: min_eigenvalue(&c_aa),
-                });
-            };
-            let mut gain = chol.solve(&c_as);
-            gain.neg_mut();
-            // D_k = C_ss + C_as^T K_k (the Schur complement of C_aa).
-            let mut dk = c_ss;
-            dk.gemm_tr(1.0, &c_as, &gain, 1.0);
-            symmetrize(&mut dk);
-            let mut closed = a.clone();
-            closed.gemm(1.0, b, &gain, 1.0);
-            let cov = chol.inverse();
-            let log_det = 2.0
-                * chol
-                    .l_dirty()
-                    .diagonal()
-                    .iter()
-                    .map(|x| x.ln())
-                    .sum::<f64>();
-            if !log_det.is_finite() || dk.iter().any(|x| !x.is_finite()) {
-                return Err(Error::Numerical {
-                    what: format!("backward recursion at {k} steps to go"),
-                });
-            }
+            let (step, dk) = Step::quadratic(model, &d[k - 1], k)?;
             d.push(dk);
-            steps.push(Step {
-                c_aa,
-                chol,
-                cov,
-                gain_t: gain.transpose(),
-                gain,
-                closed,
-                log_det,
-            });
+            steps.push(step);
         }
         Ok(Self {
             model: model.clone(),
@@ -232,8 +341,7 @@ impl LinearPass {
         let n = model.state_dim();
         check_len("goal", goal, n)?;
         check_finite("goal", goal)?;
-        let na = model.action_dim();
-        let (b, sigma) = (model.dynamics().b(), model.dynamics().sigma());
+        let sigma = model.dynamics().sigma();
         let h = quad.horizon();
         let mut g = Vec::with_capacity(h + 1);
         let mut ff = Vec::with_capacity(h);
@@ -241,19 +349,11 @@ impl LinearPass {
         let mf_goal = model.m_f() * goal;
         g.push(-&mf_goal);
         c.push(0.5 * goal.dot(&mf_goal));
-        let mut fa = DVector::zeros(na);
-        let half_log_2pi = half_log_2pi(na);
         for k in 1..=h {
-            let st = quad.step(k);
-            let gp = &g[k - 1];
-            fa.gemv_tr(1.0, b, gp, 0.0);
-            let mut f = st.chol.solve(&fa);
-            f.neg_mut();
-            let mut gk = DVector::zeros(n);
-            gk.gemv_tr(1.0, &st.closed, gp, 0.0);
             let noise = 0.5 * quad.d[k - 1].component_mul(sigma).sum();
-            // V constant: q - (1/2) F_a^T C_aa^{-1} F_a - (m/2) log 2 pi + (1/2) log |C_aa|.
-            let ck = c[k - 1] + noise + 0.5 * fa.dot(&f) - half_log_2pi + 0.5 * st.log_det;
+            let (f, gk, ck) = quad
+                .step(k)
+                .linear(model.dynamics(), &g[k - 1], c[k - 1], noise)?;
             g.push(gk);
             ff.push(f);
             c.push(ck);
@@ -352,10 +452,6 @@ impl<'a> Policy<'a> {
         &self.goal
     }
 
-    pub(crate) fn quad(&self) -> &QuadraticPass {
-        &self.quad
-    }
-
     /// Steps to go at time `t`; [`Error::Index`] unless `t < T`.
     fn steps_to_go(&self, t: usize) -> Result<usize> {
         if t < self.horizon {
@@ -446,6 +542,25 @@ impl<'a> Policy<'a> {
             + next.dot(&self.lin.g[k - 1])
             + self.lin.c[k - 1]
             + noise)
+    }
+}
+
+impl LinearGaussianPolicy for Policy<'_> {
+    fn dynamics(&self) -> &Dynamics {
+        self.model.dynamics()
+    }
+
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+
+    fn goal(&self) -> &DVector<f64> {
+        &self.goal
+    }
+
+    fn step_at(&self, t: usize) -> Option<(&Step, &DVector<f64>)> {
+        let k = self.horizon.checked_sub(t).filter(|&k| k >= 1)?;
+        Some((self.quad.step(k), &self.lin.ff[k - 1]))
     }
 }
 

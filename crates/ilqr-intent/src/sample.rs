@@ -7,7 +7,8 @@ use rand_chacha::ChaCha8Rng;
 use crate::demo::Demonstration;
 use crate::error::Result;
 use crate::model::{check_finite, check_len};
-use crate::recursion::Policy;
+use crate::moments::checked_step;
+use crate::recursion::{LinearGaussianPolicy, Policy};
 
 /// A standard normal draw (Box–Muller; `rand` without `rand_distr` has none).
 pub(crate) fn standard_normal(rng: &mut impl Rng) -> f64 {
@@ -18,36 +19,10 @@ pub(crate) fn standard_normal(rng: &mut impl Rng) -> f64 {
 
 impl Policy<'_> {
     /// One trajectory from `start`: `a_t ~ pi_t(. | s_t)`, `s_{t+1} = A s_t + B a_t + w_t`.
-    /// The returned demonstration carries the policy's goal. O(T (mn + n^2)).
+    /// The returned demonstration carries the policy's goal. O(T (mn + n^2)). See
+    /// [`sample_trajectory`].
     pub fn sample(&self, start: &DVector<f64>, rng: &mut impl Rng) -> Result<Demonstration> {
-        let model = self.model();
-        let (n, na) = (model.state_dim(), model.action_dim());
-        check_len("start state", start, n)?;
-        check_finite("start state", start)?;
-        let horizon = self.horizon();
-        let mut states = DMatrix::zeros(n, horizon + 1);
-        let mut actions = DMatrix::zeros(na, horizon);
-        states.set_column(0, start);
-        let mut s = start.clone();
-        let mut za = DVector::zeros(na);
-        let mut zs = DVector::zeros(n);
-        for t in 0..horizon {
-            let k = horizon - t;
-            let chol = &self.quad().step(k).chol;
-            za.iter_mut().for_each(|z| *z = standard_normal(rng));
-            // C_aa = L L^T, so L^{-T} z has covariance C_aa^{-1}.
-            let eps = chol
-                .l_dirty()
-                .tr_solve_lower_triangular(&za)
-                .unwrap_or_else(|| za.clone());
-            let a = self.mean_at(k, &s) + eps;
-            zs.iter_mut().for_each(|z| *z = standard_normal(rng));
-            let dynm = model.dynamics();
-            s = dynm.a() * &s + dynm.b() * &a + dynm.sigma_sqrt() * &zs;
-            actions.set_column(t, &a);
-            states.set_column(t + 1, &s);
-        }
-        Demonstration::new(states, actions, self.goal().clone())
+        sample_trajectory(self, start, rng)
     }
 
     /// `count` trajectories from `start`, reproducible from `seed` (`ChaCha8`).
@@ -60,4 +35,44 @@ impl Policy<'_> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..count).map(|_| self.sample(start, &mut rng)).collect()
     }
+}
+
+/// One trajectory of any [`LinearGaussianPolicy`] from `start`:
+/// `a_t ~ N(K_t s_t + k_t, C_t^{-1})`, `s_{t+1} = A s_t + B a_t + w_t`; the demonstration
+/// carries the policy's goal. [`crate::Error::Shape`] / [`crate::Error::NonFinite`] for a bad
+/// start, [`crate::Error::Mismatch`] for a policy step of the wrong dimensions. O(T (mn + n^2)).
+pub fn sample_trajectory<P: LinearGaussianPolicy + ?Sized>(
+    policy: &P,
+    start: &DVector<f64>,
+    rng: &mut impl Rng,
+) -> Result<Demonstration> {
+    let dynm = policy.dynamics();
+    let (n, na) = (dynm.state_dim(), dynm.action_dim());
+    check_len("start state", start, n)?;
+    check_finite("start state", start)?;
+    let horizon = policy.horizon();
+    let mut states = DMatrix::zeros(n, horizon + 1);
+    let mut actions = DMatrix::zeros(na, horizon);
+    states.set_column(0, start);
+    let mut s = start.clone();
+    let mut za = DVector::zeros(na);
+    let mut zs = DVector::zeros(n);
+    for t in 0..horizon {
+        let (step, ff) = checked_step(policy, t)?;
+        za.iter_mut().for_each(|z| *z = standard_normal(rng));
+        // C_aa = L L^T, so L^{-T} z has covariance C_aa^{-1}.
+        let eps = step
+            .chol
+            .l_dirty()
+            .tr_solve_lower_triangular(&za)
+            .unwrap_or_else(|| za.clone());
+        let mut mean = ff.clone();
+        mean.gemv(1.0, &step.gain, &s, 1.0);
+        let a = mean + eps;
+        zs.iter_mut().for_each(|z| *z = standard_normal(rng));
+        s = dynm.a() * &s + dynm.b() * &a + dynm.sigma_sqrt() * &zs;
+        actions.set_column(t, &a);
+        states.set_column(t + 1, &s);
+    }
+    Demonstration::new(states, actions, policy.goal().clone())
 }
