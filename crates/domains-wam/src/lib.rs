@@ -1,0 +1,30 @@
+#![doc = include_str!("../README.md")]
+
+pub mod arm;
+pub mod config;
+pub mod error;
+pub mod generate;
+pub mod geometry;
+pub mod ik;
+pub mod kinematics;
+pub mod metrics;
+pub mod scene;
+pub mod trajectory;
+pub mod world;
+
+pub use arm::{Arm, ArmPose, Attachment, CapsuleSpec, MAX_CAPSULES, WAM_CAPSULES, WAM_SELF_PAIRS};
+pub use config::{Config, DOF, JointLimits, WAM_LOWER, WAM_UPPER};
+pub use error::{Error, Result};
+pub use generate::{SceneParams, ValidSceneParams, generate_scene};
+pub use geometry::{Capsule, Obb, Segment};
+pub use ik::{IkGoal, IkOrientation, IkParams, ValidIkParams};
+pub use kinematics::{Frame, Frames, WAM_DH, forward, roll_pitch_yaw, tilt_deviation};
+pub use metrics::{
+    CollisionReport, Evaluation, Reference, TaskEvaluator, TaskParams, TaskScore, ValidTaskParams,
+};
+pub use scene::{BoxShape, Scene, SceneFormat, Task, load_scene, write_scene};
+pub use trajectory::{
+    Demonstration, Trajectory, load_demonstration, load_demonstrations, load_trajectory,
+    write_demonstration, write_trajectory,
+};
+pub use world::{Clearance, CollisionWorld, ObjectId};
