@@ -85,6 +85,10 @@ pub enum Error {
         /// Which constraint could not be met.
         what: String,
     },
+    /// The continuous (waypoint inverse-LQR) model failed: invalid input to it, or a fit or
+    /// policy that left its domain.
+    #[error("continuous model: {0}")]
+    Lqr(#[from] waypoint_lqr::Error),
 }
 
 /// Result with [`Error`].

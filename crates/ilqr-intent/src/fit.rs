@@ -484,6 +484,12 @@ impl ValidFitParams {
                         *yi = 0.5 * (*yi + gi);
                     }
                 }
+                // Halving only approaches the last good point; near the domain's boundary
+                // the last halved point can still fail where that point itself holds.
+                if evaluated.is_err() {
+                    y.clone_from(&good);
+                    evaluated = evaluate(set, &y);
+                }
                 theta.clone_from(&y);
                 opt.reset_momentum(&theta)?;
             }
