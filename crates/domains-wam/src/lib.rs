@@ -2,6 +2,7 @@
 
 pub mod arm;
 pub mod config;
+pub mod demonstrator;
 pub mod error;
 pub mod generate;
 pub mod geometry;
