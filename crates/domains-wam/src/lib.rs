@@ -3,6 +3,7 @@
 pub mod arm;
 pub mod config;
 pub mod continuous;
+pub mod demonstrator;
 pub mod error;
 pub mod generate;
 pub mod geometry;
