@@ -85,6 +85,14 @@ pub enum Error {
         /// Which constraint could not be met.
         what: String,
     },
+    /// A simulated demonstrator found no acceptable demonstration within its attempt budget.
+    #[error("no demonstration {name}: {what}")]
+    Demonstration {
+        /// The demonstration's name.
+        name: String,
+        /// Why every attempt was rejected.
+        what: String,
+    },
     /// The continuous (waypoint inverse-LQR) model failed: invalid input to it, or a fit or
     /// policy that left its domain.
     #[error("continuous model: {0}")]

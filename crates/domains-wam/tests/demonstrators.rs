@@ -390,7 +390,7 @@ fn exhausted_budgets_and_bad_parameters_are_errors() {
         .demonstrate(Task::ApproachRight, &default_users()[1], 3, "x")
         .expect_err("impossible");
     assert!(
-        matches!(&err, Error::Sampling { what } if what.contains("all 4 attempts") && what.contains("too fast")),
+        matches!(&err, Error::Demonstration { what, .. } if what.contains("all 4 attempts") && what.contains("too fast")),
         "{err}"
     );
 

@@ -383,7 +383,7 @@ impl Demonstrator {
 
     /// One demonstration of `task` by `user` (validated here), named `name` (a file stem),
     /// from `seed`: identical inputs give an identical result. Fails with
-    /// [`Error::Sampling`] when no attempt within the budget (`plans_per_scene` x
+    /// [`Error::Demonstration`] when no attempt within the budget (`plans_per_scene` x
     /// `max_scenes`) passes the acceptance checks; the message names the demonstration and
     /// lists every rejection. O(RRT samples + shortcut rounds + optimiser steps x samples);
     /// measured 6-13 ms per demonstration in release builds.
@@ -438,9 +438,10 @@ impl Demonstrator {
                 }
             }
         }
-        Err(Error::Sampling {
+        Err(Error::Demonstration {
+            name: name.to_string(),
             what: format!(
-                "no demonstration {name}: all {attempts} attempts rejected ({})",
+                "all {attempts} attempts rejected ({})",
                 rejections.join("; ")
             ),
         })
