@@ -135,7 +135,12 @@ fn tempered_posterior_scales_the_likelihood_only() {
         assert_eq!(t.log_likelihood, post.log_likelihood);
     }
     // A smaller temperature flattens the posterior towards the prior.
-    let entropy = |p: &[f64]| -p.iter().filter(|x| **x > 0.0).map(|x| x * x.ln()).sum::<f64>();
+    let entropy = |p: &[f64]| {
+        -p.iter()
+            .filter(|x| **x > 0.0)
+            .map(|x| x * x.ln())
+            .sum::<f64>()
+    };
     assert!(entropy(&post.tempered(0.1).unwrap().probabilities) > entropy(&post.probabilities));
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         assert!(post.tempered(bad).is_err(), "beta {bad} accepted");

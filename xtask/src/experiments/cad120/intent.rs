@@ -5,8 +5,8 @@
 use anyhow::{Context as _, Result, anyhow};
 use ilqr_intent::{
     Candidate, Demonstration, DistancePrior, FitParams, FitSpec, FlatPrior, Hypothesis,
-    IntentionModel, LqrModel, MarkovPrior, Observation, Posterior, Predictor, Prior, PriorContext,
-    Policy, ProductPrior, average_step_distance, hand, log_likelihood_many,
+    IntentionModel, LqrModel, MarkovPrior, Observation, Policy, Posterior, Predictor, Prior,
+    PriorContext, ProductPrior, average_step_distance, hand, log_likelihood_many,
 };
 use nalgebra::{DMatrix, DVector};
 

@@ -231,8 +231,9 @@ fn calibration_split(
     if held.is_empty() {
         bail!("no training video can be held out for calibration without losing an intention");
     }
-    let (test, fit): (Vec<usize>, Vec<usize>) =
-        train.iter().partition(|&&i| held.contains(&segments[i].video));
+    let (test, fit): (Vec<usize>, Vec<usize>) = train
+        .iter()
+        .partition(|&&i| held.contains(&segments[i].video));
     Ok(Split {
         train: fit,
         test,

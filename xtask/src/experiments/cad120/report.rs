@@ -313,7 +313,11 @@ pub fn markdown(m: &MarkdownInput<'_>) -> String {
             fmt_t(t("activity_prior_mean_logloss"))
         );
     }
-    let rho = m.reps.iter().map(|r| r.residual_autocorrelation).sum::<f64>()
+    let rho = m
+        .reps
+        .iter()
+        .map(|r| r.residual_autocorrelation)
+        .sum::<f64>()
         / m.reps.len().max(1) as f64;
     let _ = writeln!(
         s,
@@ -344,7 +348,10 @@ pub fn markdown(m: &MarkdownInput<'_>) -> String {
                 .reps
                 .iter()
                 .filter_map(|r| {
-                    Some(r.current.get("lqr_full")?.get(fi)? - r.current.get("full_prior")?.get(fi)?)
+                    Some(
+                        r.current.get("lqr_full")?.get(fi)?
+                            - r.current.get("full_prior")?.get(fi)?,
+                    )
                 })
                 .collect();
             let (mean, se) = mean_se(&d);
