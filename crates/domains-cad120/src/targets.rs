@@ -155,24 +155,49 @@ impl TargetModel {
         n: usize,
         rng: &mut impl Rng,
     ) -> Result<Vec<[f64; 3]>> {
-        let (frame, g) = self.get(intention).ok_or_else(|| Error::Empty {
+        let (_, g) = self.gaussian(intention)?;
+        let base = self.base(intention, anchor)?;
+        Ok((0..n).map(|_| Self::place(base, g.sample(rng))).collect())
+    }
+
+    /// The fitted Gaussian of an intention, or the error naming it.
+    fn gaussian(&self, intention: Intention) -> Result<&(EndpointFrame, Gaussian3)> {
+        self.get(intention).ok_or_else(|| Error::Empty {
             what: format!("training endpoints of intention {intention}"),
-        })?;
-        let base = match (frame, anchor) {
-            (EndpointFrame::Absolute, _) => Vector3::zeros(),
-            (EndpointFrame::Offset, Some(a)) => Vector3::from(a),
-            (EndpointFrame::Offset, None) => {
-                return Err(Error::Empty {
-                    what: format!("anchor for the targets of {intention}"),
-                });
-            }
-        };
-        Ok((0..n)
-            .map(|_| {
-                let x = base + g.sample(rng);
-                [x[0], x[1], x[2]]
-            })
-            .collect())
+        })
+    }
+
+    /// What the draws of an intention's Gaussian are added to: the anchor for an offset
+    /// model (which needs one), the origin for an absolute one.
+    pub fn base(&self, intention: Intention, anchor: Option<[f64; 3]>) -> Result<[f64; 3]> {
+        match (self.gaussian(intention)?.0, anchor) {
+            (EndpointFrame::Absolute, _) => Ok([0.0; 3]),
+            (EndpointFrame::Offset, Some(a)) => Ok(a),
+            (EndpointFrame::Offset, None) => Err(Error::Empty {
+                what: format!("anchor for the targets of {intention}"),
+            }),
+        }
+    }
+
+    /// A target from its base ([`TargetModel::base`]) and a draw of the Gaussian.
+    #[must_use]
+    pub fn place(base: [f64; 3], draw: Vector3<f64>) -> [f64; 3] {
+        let x = Vector3::from(base) + draw;
+        [x[0], x[1], x[2]]
+    }
+
+    /// The `n` draws of [`TargetModel::sample_seeded`] before they are placed: for every
+    /// anchor, `sample_seeded(i, anchor, n, seed)[k] == place(base(i, anchor)?, draws[k])`
+    /// bit for bit. Lets a caller draw once and re-anchor as the anchor moves. O(n).
+    pub fn draws_seeded(
+        &self,
+        intention: Intention,
+        n: usize,
+        seed: u64,
+    ) -> Result<Vec<Vector3<f64>>> {
+        let (_, g) = self.gaussian(intention)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        Ok((0..n).map(|_| g.sample(&mut rng)).collect())
     }
 
     /// [`TargetModel::sample`] with its own `ChaCha8Rng` from `seed`.

@@ -3,8 +3,8 @@
 mod common;
 
 use domains_cad120::{
-    Hand, Intention, NUM_INTENTIONS, PreprocessParams, SubActivity, TargetModel, figure_tracks,
-    pipeline, preprocess, simulate,
+    EndpointFrame, Hand, Intention, NUM_INTENTIONS, PreprocessParams, SubActivity, TargetModel,
+    figure_tracks, pipeline, preprocess, simulate,
 };
 
 fn data() -> domains_cad120::Dataset {
@@ -210,6 +210,45 @@ fn pipeline_gives_demonstrations_and_targets_near_endpoints() {
             .sample_seeded(Intention::Reaching, Some([0.0; 3]), 5, 4)
             .unwrap()
     );
+}
+
+#[test]
+fn draws_placed_at_an_anchor_equal_seeded_samples_bit_for_bit() {
+    let d = data();
+    let (pre, _) = pipeline(&d, &PreprocessParams::default().validate().unwrap()).unwrap();
+    let model = TargetModel::fit(&pre.segments, 1e-4).unwrap();
+    let mut checked = 0;
+    for (k, intention) in Intention::ALL.into_iter().enumerate() {
+        let Some((frame, _)) = model.get(intention) else {
+            continue;
+        };
+        let seed = 31 + k as u64;
+        let draws = model.draws_seeded(intention, 6, seed).unwrap();
+        assert_eq!(draws.len(), 6);
+        // Two anchors: the draws are reused, the placed targets follow the anchor.
+        for anchor in [[0.3, -0.2, 1.1], [-1.7, 0.05, 2.4]] {
+            let sampled = model
+                .sample_seeded(intention, Some(anchor), 6, seed)
+                .unwrap();
+            let base = model.base(intention, Some(anchor)).unwrap();
+            if *frame == EndpointFrame::Absolute {
+                assert_eq!(base.map(f64::to_bits), [0u64; 3]);
+            }
+            for (s, dr) in sampled.iter().zip(&draws) {
+                let placed = TargetModel::place(base, *dr);
+                assert_eq!(
+                    s.map(f64::to_bits),
+                    placed.map(f64::to_bits),
+                    "{intention:?} at {anchor:?}"
+                );
+            }
+            checked += 1;
+        }
+        if *frame == EndpointFrame::Offset {
+            assert!(model.base(intention, None).is_err());
+        }
+    }
+    assert!(checked >= 4, "{checked}");
 }
 
 #[test]

@@ -22,7 +22,10 @@ pub use likelihood::{log_likelihood, log_likelihood_many, prefix_log_likelihood}
 pub use model::{Dynamics, LqrModel, Mask};
 pub use moments::Moments;
 pub use optim::AcceleratedAdagrad;
-pub use predict::{Candidate, IntentionModel, Observation, Posterior, Predictor};
+pub use predict::{
+    Candidate, IntentionModel, MarkovDistanceTransition, NextTargetCache, Observation, Posterior,
+    Predictor, StreamingPosterior, TargetPoints,
+};
 pub use prior::{
     DistancePrior, FlatPrior, Hypothesis, MarkovPrior, Prior, PriorContext, ProductPrior,
 };

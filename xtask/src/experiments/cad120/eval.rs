@@ -9,8 +9,11 @@ use domains_cad120::{
     Anchor, Dataset, EndpointFrame, HandSegment, Intention, Joint, SubActivity, TargetModel,
     intentions::object_with_affordance,
 };
-use ilqr_intent::{Candidate, Hypothesis, MarkovPrior, Posterior, Predictor, ProductPrior};
-use nalgebra::DMatrix;
+use ilqr_intent::{
+    Candidate, Hypothesis, MarkovDistanceTransition, MarkovPrior, NextTargetCache, Posterior,
+    Predictor, ProductPrior, StreamingPosterior, TargetPoints,
+};
+use nalgebra::{DMatrix, Vector3};
 use rayon::prelude::*;
 
 use super::intent::{self, FullPrior};
@@ -64,23 +67,55 @@ pub struct RepResult {
     pub inference_seconds: f64,
     pub inference_targets: usize,
     pub inference_predictions: usize,
+    /// The timed pass against the reference computation of the same predictions (the
+    /// per-call path of the other evaluations), after the timing: largest absolute
+    /// difference of a current-target log-posterior and of a next-target probability.
+    pub inference_current_max_difference: f64,
+    pub inference_next_max_difference: f64,
 }
 
 /// A group of candidate targets: one intention and one anchor (an object, the head, or none).
 struct Group {
     intention: Intention,
     object: Option<u32>,
-    targets: Vec<[f64; 3]>,
+    /// The anchor's id for `TargetPoints` (the origin 0, the head 1, object `id` `id + 2`).
+    anchor: usize,
 }
 
-/// Candidates flattened, with the group of each.
+/// Candidates flattened, with the group of each. Reusable: [`Evaluator::fill_candidates`]
+/// overwrites the candidates in place (no allocation once grown).
+#[derive(Default)]
 struct Candidates {
-    list: Vec<Candidate>,
+    /// The first `len` are current; the rest are kept for reuse.
+    slots: Vec<Candidate>,
+    len: usize,
+    positions: Vec<[f64; 3]>,
+    /// Each position's draw of the target Gaussian (its offset from the anchor).
+    offsets: Vec<Vector3<f64>>,
     group_of: Vec<usize>,
     groups: Vec<Group>,
+    /// The video's objects with their positions (metres) at the frame, if known.
+    objects: Vec<(u32, Option<[f64; 3]>)>,
 }
 
 impl Candidates {
+    /// The candidates for the predictor, after [`Candidates::sync_list`].
+    fn list(&self) -> &[Candidate] {
+        &self.slots[..self.len]
+    }
+
+    /// Writes the positions into the reused candidates of [`Candidates::list`].
+    fn sync_list(&mut self) {
+        for (idx, (p, &g)) in self.positions.iter().zip(&self.group_of).enumerate() {
+            let intention = self.groups[g].intention.index();
+            match self.slots.get_mut(idx) {
+                Some(c) => intent::move_candidate(c, *p, intention),
+                None => self.slots.push(intent::candidate(*p, intention)),
+            }
+        }
+        self.len = self.positions.len();
+    }
+
     fn group_index(&self, key: (Intention, Option<u32>)) -> Option<usize> {
         self.groups
             .iter()
@@ -100,15 +135,70 @@ impl Candidates {
     }
 
     fn next_hypotheses(&self) -> Vec<Hypothesis> {
-        self.list
+        self.positions
             .iter()
             .zip(&self.group_of)
-            .map(|(c, &g)| {
-                let p = [c.goal[0], c.goal[1], c.goal[2]];
-                intent::next_hypothesis(p, self.groups[g].intention.index())
-            })
+            .map(|(p, &g)| intent::next_hypothesis(*p, self.groups[g].intention.index()))
             .collect()
     }
+
+    /// The candidates' positions, anchors, offsets and intentions into `out`.
+    fn points(&self, out: &mut TargetPoints) -> Result<()> {
+        out.clear();
+        for ((p, o), &g) in self.positions.iter().zip(&self.offsets).zip(&self.group_of) {
+            let group = &self.groups[g];
+            out.push_anchored(p, group.anchor, o.as_slice(), group.intention.index())?;
+        }
+        Ok(())
+    }
+}
+
+/// Seeded target draws of one segment per (intention, anchor key, salt), drawn on first use:
+/// the seed depends on those and the segment only, so the draws stay the same across
+/// observed fractions while the anchors move with the frame.
+#[derive(Default)]
+struct Draws {
+    entries: Vec<(DrawKey, Vec<Vector3<f64>>)>,
+}
+
+/// (intention, anchor key: 0 or object id + 1, salt).
+type DrawKey = (Intention, u32, u64);
+
+impl Draws {
+    fn get(
+        &mut self,
+        targets: &TargetModel,
+        key: DrawKey,
+        k: usize,
+        seed: u64,
+    ) -> Result<&[Vector3<f64>]> {
+        let at = if let Some(at) = self.entries.iter().position(|(e, _)| *e == key) {
+            at
+        } else {
+            self.entries
+                .push((key, targets.draws_seeded(key.0, k, seed)?));
+            self.entries.len() - 1
+        };
+        Ok(&self.entries[at].1)
+    }
+}
+
+/// Buffers of the timed pass, reused across predictions: draws and prior of the current
+/// segment, the candidate sets, the streaming posterior, the next-target transition per
+/// previous intention (built on first use) and the shared-anchor kernel cache.
+struct TimedBuffers<'p> {
+    segment: Option<usize>,
+    /// The full prior for the current segment's history.
+    prior: Option<intent::HistoryPrior>,
+    draws: Draws,
+    current: Candidates,
+    next: Candidates,
+    stream: StreamingPosterior<'p>,
+    current_points: TargetPoints,
+    next_points: TargetPoints,
+    transitions: Vec<Option<MarkovDistanceTransition>>,
+    kernels: NextTargetCache,
+    probabilities: Vec<f64>,
 }
 
 /// Log-loss of a probability, floored at 1e-300.
@@ -183,92 +273,113 @@ impl Evaluator<'_> {
         intentions: &[Intention],
         salt: u64,
     ) -> Result<Candidates> {
+        let mut out = Candidates::default();
+        self.fill_candidates(
+            seg,
+            frame,
+            intentions,
+            salt,
+            &mut Draws::default(),
+            &mut out,
+        )?;
+        out.sync_list();
+        Ok(out)
+    }
+
+    /// [`Evaluator::candidates`] into reused buffers, with the draws of `draws` (which must
+    /// be `seg`'s): the same candidates in the same order.
+    fn fill_candidates(
+        &self,
+        seg: &HandSegment,
+        frame: u32,
+        intentions: &[Intention],
+        salt: u64,
+        draws: &mut Draws,
+        out: &mut Candidates,
+    ) -> Result<()> {
         let video = self
             .dataset
             .videos
             .get(seg.video)
             .ok_or_else(|| anyhow!("segment of unknown video {}", seg.video))?;
         let k = self.plan.samples_per_group;
-        let mut groups = Vec::new();
+        let targets = &self.models.targets;
+        out.groups.clear();
+        out.positions.clear();
+        out.offsets.clear();
+        out.group_of.clear();
+        // Anchors once per frame, not once per (intention, anchor).
+        out.objects.clear();
+        out.objects.extend(video.label.objects.iter().map(|o| {
+            (
+                o.id,
+                video.object_at(o.id, frame).map(|x| x.map(|v| v / 1000.0)),
+            )
+        }));
+        let head = video.frame_index(frame).map(|fi| {
+            video.skeleton[fi]
+                .position(Joint::Head)
+                .xyz
+                .map(|v| v / 1000.0)
+        });
+        let objects = std::mem::take(&mut out.objects);
         let seed_of = |i: Intention, obj: u32| {
             self.seed
                 .wrapping_mul(1_000_003)
                 .wrapping_add(seg.video as u64 * 7919 + seg.order as u64 * 131)
                 .wrapping_add(i.index() as u64 * 17 + u64::from(obj) * 1_000_033 + salt)
         };
+        let mut push = |out: &mut Candidates,
+                        i: Intention,
+                        object: Option<u32>,
+                        anchor: Option<[f64; 3]>,
+                        obj_key: u32|
+         -> Result<()> {
+            let base = targets.base(i, anchor)?;
+            let gi = out.groups.len();
+            out.groups.push(Group {
+                intention: i,
+                object,
+                anchor: match (anchor, object) {
+                    (None, _) => 0,
+                    (Some(_), None) => 1,
+                    (Some(_), Some(id)) => id as usize + 2,
+                },
+            });
+            for d in draws.get(targets, (i, obj_key, salt), k, seed_of(i, obj_key))? {
+                out.positions.push(TargetModel::place(base, *d));
+                out.offsets.push(*d);
+                out.group_of.push(gi);
+            }
+            Ok(())
+        };
         for &i in intentions {
-            let Some((frame_kind, _)) = self.models.targets.get(i) else {
+            let Some((frame_kind, _)) = targets.get(i) else {
                 continue;
             };
             match (frame_kind, i.anchor()) {
-                (EndpointFrame::Absolute, _) | (EndpointFrame::Offset, Anchor::Surface) => {
-                    if *frame_kind == EndpointFrame::Absolute {
-                        groups.push(Group {
-                            intention: i,
-                            object: None,
-                            targets: self.models.targets.sample_seeded(
-                                i,
-                                None,
-                                k,
-                                seed_of(i, 0),
-                            )?,
-                        });
-                    }
-                }
+                (EndpointFrame::Absolute, _) => push(out, i, None, None, 0)?,
+                (EndpointFrame::Offset, Anchor::Surface) => {}
                 (EndpointFrame::Offset, Anchor::Head) => {
-                    let head = video.frame_index(frame).map(|fi| {
-                        video.skeleton[fi]
-                            .position(Joint::Head)
-                            .xyz
-                            .map(|v| v / 1000.0)
-                    });
                     if let Some(h) = head {
-                        groups.push(Group {
-                            intention: i,
-                            object: None,
-                            targets: self.models.targets.sample_seeded(
-                                i,
-                                Some(h),
-                                k,
-                                seed_of(i, 0),
-                            )?,
-                        });
+                        push(out, i, None, Some(h), 0)?;
                     }
                 }
                 (EndpointFrame::Offset, Anchor::Object(_)) => {
-                    for o in &video.label.objects {
-                        if let Some(x) = video.object_at(o.id, frame) {
-                            groups.push(Group {
-                                intention: i,
-                                object: Some(o.id),
-                                targets: self.models.targets.sample_seeded(
-                                    i,
-                                    Some(x.map(|v| v / 1000.0)),
-                                    k,
-                                    seed_of(i, o.id + 1),
-                                )?,
-                            });
+                    for &(id, x) in &objects {
+                        if let Some(x) = x {
+                            push(out, i, Some(id), Some(x), id + 1)?;
                         }
                     }
                 }
             }
         }
-        let mut candidates = Vec::new();
-        let mut group_of = Vec::new();
-        for (gi, g) in groups.iter().enumerate() {
-            for t in &g.targets {
-                candidates.push(intent::candidate(*t, g.intention.index()));
-                group_of.push(gi);
-            }
-        }
-        if candidates.is_empty() {
+        out.objects = objects;
+        if out.positions.is_empty() {
             return Err(anyhow!("no candidate targets for video {}", video.id()));
         }
-        Ok(Candidates {
-            list: candidates,
-            group_of,
-            groups,
-        })
+        out.len = 0;
+        Ok(())
     }
 
     /// The intention history of a segment (true intentions of the earlier segments of its
@@ -370,7 +481,7 @@ impl Evaluator<'_> {
                 let post = intent::lqr_posterior(
                     &self.models.predictor,
                     &obs,
-                    &cands.list,
+                    cands.list(),
                     &full,
                     &self.history(seg),
                 )?;
@@ -411,17 +522,17 @@ impl Evaluator<'_> {
         let full = self.full_prior()?;
         let p = &self.models.predictor;
         let beta = self.models.beta;
-        let lqr_flat = intent::lqr_posterior(p, &obs, &cands.list, &intent::flat(), &prev)?;
+        let lqr_flat = intent::lqr_posterior(p, &obs, cands.list(), &intent::flat(), &prev)?;
         let hyps = &lqr_flat.hypotheses;
-        let lqr_full = intent::lqr_posterior(p, &obs, &cands.list, &full, &prev)?;
+        let lqr_full = intent::lqr_posterior(p, &obs, cands.list(), &full, &prev)?;
         // In `MODELS` order.
         let posts: [_; N_MODELS] = [
             intent::prior_posterior(hyps, &state, &dist, &prev)?,
             intent::prior_posterior(hyps, &state, &self.models.markov, &prev)?,
             intent::prior_posterior(hyps, &state, &full, &prev)?,
             lqr_flat.tempered(beta)?,
-            intent::lqr_posterior(p, &obs, &cands.list, &dist, &prev)?.tempered(beta)?,
-            intent::lqr_posterior(p, &obs, &cands.list, &self.models.markov, &prev)?
+            intent::lqr_posterior(p, &obs, cands.list(), &dist, &prev)?.tempered(beta)?,
+            intent::lqr_posterior(p, &obs, cands.list(), &self.models.markov, &prev)?
                 .tempered(beta)?,
             lqr_full.tempered(beta)?,
             lqr_full,
@@ -480,7 +591,7 @@ impl Evaluator<'_> {
         let post = intent::lqr_posterior(
             &self.models.predictor,
             &obs,
-            &cands.list,
+            cands.list(),
             &self.full_prior()?,
             &self.history(seg),
         )?
@@ -556,7 +667,7 @@ impl Evaluator<'_> {
         let post = intent::lqr_posterior(
             &self.models.predictor,
             &obs,
-            &cands.list,
+            cands.list(),
             &self.full_prior()?,
             &prev,
         )?
@@ -691,16 +802,148 @@ impl Evaluator<'_> {
     }
 
     /// The execution-time measurement: sequentially, for every test trajectory and table
-    /// fraction, LQR + full prior over the current targets and the next-target distribution.
-    /// Candidate sampling is included; nothing else.
+    /// fraction, what a real-time predictor does at that frame: candidate targets (current
+    /// and next) at the frame's anchors, LQR + full prior (tempered) over the current targets
+    /// and the next-target distribution. Work is kept across predictions, all of it done
+    /// inside the timed region when first needed: a segment's seeded target draws are made at
+    /// its first prediction and re-anchored at the later ones, the likelihood sweeps continue
+    /// over the newly observed steps ([`StreamingPosterior`]), the Markov prior is tabulated
+    /// per history ([`intent::HistoryPrior`]), the next-target transition table of each
+    /// previous intention is built once, and the kernel of (current, next) pairs sharing an
+    /// anchor is reused while the segment's draws stay ([`NextTargetCache`]). Outside: the full
+    /// prior and the buffers, once per test set. After the timing the same predictions are
+    /// recomputed by the per-call reference path and compared.
     fn time_inference(&self, split: &Split, table: &[f64], res: &mut RepResult) -> Result<()> {
         let full = self.full_prior()?;
+        let mut buf = self.timed_buffers();
         let started = Instant::now();
         let (mut targets, mut predictions) = (0, 0);
         for &i in &split.test {
             let seg = &self.segments[i];
             let prev = self.history(seg);
             for &f in table {
+                if let Some(probs) = self.timed_prediction(&mut buf, i, &prev, f)? {
+                    std::hint::black_box(probs);
+                    targets += buf.current.positions.len() + buf.next.positions.len();
+                    predictions += 1;
+                }
+            }
+        }
+        res.inference_seconds = started.elapsed().as_secs_f64();
+        res.inference_targets = targets;
+        res.inference_predictions = predictions;
+        let (cur, next) = self.check_timed_predictions(split, table, &full)?;
+        res.inference_current_max_difference = cur;
+        res.inference_next_max_difference = next;
+        Ok(())
+    }
+
+    fn timed_buffers(&self) -> TimedBuffers<'_> {
+        TimedBuffers {
+            segment: None,
+            prior: None,
+            draws: Draws::default(),
+            current: Candidates::default(),
+            next: Candidates::default(),
+            stream: StreamingPosterior::new(&self.models.predictor),
+            current_points: TargetPoints::new(intent::POSITION_DIMS.len()),
+            next_points: TargetPoints::new(intent::POSITION_DIMS.len()),
+            transitions: vec![None; intent::SYMBOLS],
+            kernels: NextTargetCache::new(),
+            probabilities: Vec::new(),
+        }
+    }
+
+    /// One prediction of the timed pass for segment `index` at `fraction` (`prev` its
+    /// history): the next-target distribution, the current posterior left in `buf.stream`.
+    /// `None` when the frame is unknown.
+    fn timed_prediction<'b>(
+        &self,
+        buf: &'b mut TimedBuffers<'_>,
+        index: usize,
+        prev: &[usize],
+        fraction: f64,
+    ) -> Result<Option<&'b [f64]>> {
+        let seg = &self.segments[index];
+        if buf.segment != Some(index) {
+            buf.segment = Some(index);
+            buf.draws.entries.clear();
+            buf.prior = Some(intent::HistoryPrior::new(
+                &self.models.markov,
+                self.models.alpha,
+                prev,
+            )?);
+        }
+        let prior = buf
+            .prior
+            .as_ref()
+            .ok_or_else(|| anyhow!("no prior for segment {index}"))?;
+        let k = Self::steps_at(seg, fraction);
+        let Some(frame) = self.frame_at(seg, k) else {
+            return Ok(None);
+        };
+        let current = Intention::candidates(seg.object_in_hand);
+        self.fill_candidates(seg, frame, &current, 0, &mut buf.draws, &mut buf.current)?;
+        buf.current.sync_list();
+        let obs = intent::observation(
+            seg.states.columns(0, k + 1).into_owned(),
+            seg.actions.columns(0, k).into_owned(),
+        )?;
+        buf.stream
+            .update(&obs, buf.current.list(), prior, prev, self.models.beta)?;
+        self.fill_candidates(
+            seg,
+            frame,
+            &Intention::ALL,
+            1,
+            &mut buf.draws,
+            &mut buf.next,
+        )?;
+        buf.current.points(&mut buf.current_points)?;
+        buf.next.points(&mut buf.next_points)?;
+        let last = prev.last().copied().unwrap_or(START);
+        let slot = buf
+            .transitions
+            .get_mut(last)
+            .ok_or_else(|| anyhow!("previous intention {last} outside the Markov symbols"))?;
+        if slot.is_none() {
+            *slot = Some(intent::transition(
+                &self.models.markov,
+                self.models.alpha,
+                last,
+            )?);
+        }
+        if let Some(tr) = slot {
+            tr.next_target_cached(
+                buf.stream.log_posterior(),
+                &buf.current_points,
+                &buf.next_points,
+                &mut buf.kernels,
+                &mut buf.probabilities,
+            )?;
+        }
+        Ok(Some(&buf.probabilities))
+    }
+
+    /// The timed pass's predictions against the reference path (fresh candidates, the
+    /// per-call posterior then `tempered`, the log-sum-exp next-target mixture): the largest
+    /// absolute differences of the current log-posteriors and the next-target probabilities.
+    fn check_timed_predictions(
+        &self,
+        split: &Split,
+        table: &[f64],
+        full: &FullPrior,
+    ) -> Result<(f64, f64)> {
+        let mut buf = self.timed_buffers();
+        let (mut cur, mut next) = (0.0f64, 0.0f64);
+        for &i in &split.test {
+            let seg = &self.segments[i];
+            let prev = self.history(seg);
+            for &f in table {
+                let Some(probs) = self.timed_prediction(&mut buf, i, &prev, f)? else {
+                    continue;
+                };
+                let probs = probs.to_vec();
                 let k = Self::steps_at(seg, f);
                 let Some(frame) = self.frame_at(seg, k) else {
                     continue;
@@ -712,25 +955,31 @@ impl Evaluator<'_> {
                     seg.actions.columns(0, k).into_owned(),
                 )?;
                 let post =
-                    intent::lqr_posterior(&self.models.predictor, &obs, &cands.list, &full, &prev)?
+                    intent::lqr_posterior(&self.models.predictor, &obs, cands.list(), full, &prev)?
                         .tempered(self.models.beta)?;
                 let ncands = self.candidates(seg, frame, &Intention::ALL, 1)?;
-                let nh = ncands.next_hypotheses();
-                let probs = intent::next_target(
+                let reference = intent::next_target(
                     &post,
-                    &nh,
+                    &ncands.next_hypotheses(),
                     &self.models.markov,
                     self.models.alpha,
                     prev.last().copied().unwrap_or(START),
                 )?;
-                std::hint::black_box(&probs);
-                targets += cands.list.len() + nh.len();
-                predictions += 1;
+                if post.log_posterior.len() != buf.stream.log_posterior().len()
+                    || reference.len() != probs.len()
+                {
+                    return Err(anyhow!(
+                        "timed pass and reference differ in their candidates"
+                    ));
+                }
+                for (a, b) in post.log_posterior.iter().zip(buf.stream.log_posterior()) {
+                    cur = cur.max((a - b).abs());
+                }
+                for (a, b) in reference.iter().zip(&probs) {
+                    next = next.max((a - b).abs());
+                }
             }
         }
-        res.inference_seconds = started.elapsed().as_secs_f64();
-        res.inference_targets = targets;
-        res.inference_predictions = predictions;
-        Ok(())
+        Ok((cur, next))
     }
 }

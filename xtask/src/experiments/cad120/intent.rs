@@ -5,8 +5,9 @@
 use anyhow::{Context as _, Result, anyhow};
 use ilqr_intent::{
     Candidate, Demonstration, DistancePrior, FitParams, FitSpec, FlatPrior, Hypothesis,
-    IntentionModel, LqrModel, MarkovPrior, Observation, Posterior, Predictor, Prior, PriorContext,
-    Policy, ProductPrior, average_step_distance, hand, log_likelihood_many,
+    IntentionModel, LqrModel, MarkovDistanceTransition, MarkovPrior, Observation, Policy,
+    Posterior, Predictor, Prior, PriorContext, ProductPrior, average_step_distance, hand,
+    log_likelihood_many,
 };
 use nalgebra::{DMatrix, DVector};
 
@@ -181,6 +182,49 @@ pub fn markov_prior(
 /// The full prior: distance times Markov.
 pub type FullPrior = ProductPrior<DistancePrior, MarkovPrior>;
 
+/// The full prior for one intention history, the Markov factor tabulated: the same values as
+/// [`FullPrior`] bit for bit (the distance prior's value plus `log p(I | history)`, in that
+/// order), with a table lookup instead of a row sum and a logarithm per hypothesis.
+#[derive(Debug, Clone)]
+pub struct HistoryPrior {
+    distance: DistancePrior,
+    /// `MarkovPrior::log_prior` per intention symbol, and `-inf` for one beyond.
+    markov: Vec<f64>,
+}
+
+impl HistoryPrior {
+    /// For `previous` (oldest first) under `markov` and distance strength `alpha`.
+    pub fn new(markov: &MarkovPrior, alpha: f64, previous: &[usize]) -> Result<Self> {
+        let state = DVector::zeros(0);
+        let ctx = PriorContext {
+            current_state: &state,
+            previous_intentions: previous,
+        };
+        let markov = (0..=SYMBOLS)
+            .map(|i| markov.log_prior(&ctx, &next_hypothesis([0.0; 3], i)))
+            .collect();
+        Ok(Self {
+            distance: distance_prior(alpha)?,
+            markov,
+        })
+    }
+}
+
+impl Prior for HistoryPrior {
+    fn log_prior(&self, ctx: &PriorContext<'_>, h: &Hypothesis) -> f64 {
+        let markov = self
+            .markov
+            .get(h.intention)
+            .copied()
+            .unwrap_or(f64::NEG_INFINITY);
+        self.distance.log_prior(ctx, h) + markov
+    }
+
+    fn check(&self, state_dim: usize) -> ilqr_intent::Result<()> {
+        self.distance.check(state_dim)
+    }
+}
+
 /// An observed prefix: states `n x (t+1)`, actions `m x t`.
 pub fn observation(states: DMatrix<f64>, actions: DMatrix<f64>) -> Result<Observation> {
     Ok(Observation::new(states, actions)?)
@@ -193,6 +237,15 @@ pub fn candidate(position: [f64; 3], intention: usize) -> Candidate {
         intention,
         duration: None,
     }
+}
+
+/// Moves a candidate made by [`candidate`] to `position` and `intention` in place (its goal's
+/// other components are those of every hand goal), without allocating.
+pub fn move_candidate(c: &mut Candidate, position: [f64; 3], intention: usize) {
+    for (&d, &x) in POSITION_DIMS.iter().zip(&position) {
+        c.goal[d] = x;
+    }
+    c.intention = intention;
 }
 
 /// The LQR posterior over `candidates` under `prior`.
@@ -281,8 +334,25 @@ pub fn next_target(
     })?)
 }
 
-/// Intention symbols tabulated by [`next_target`] (nine intentions and the start symbol).
-const SYMBOLS: usize = 10;
+/// The transition of [`next_target`] as a table (`Markov` by the two intentions, history
+/// `[.., previous_last, current]`) plus `-alpha` times the distance, for
+/// `MarkovDistanceTransition::next_target`, which gives [`next_target`]'s distribution up to
+/// rounding from flat target positions.
+pub fn transition(
+    markov: &MarkovPrior,
+    alpha: f64,
+    previous_last: usize,
+) -> Result<MarkovDistanceTransition> {
+    let n = SYMBOLS;
+    let table = (0..n * n)
+        .map(|k| markov.log_prob(previous_last, k / n, k % n))
+        .collect();
+    Ok(MarkovDistanceTransition::new(table, n, alpha)?)
+}
+
+/// Intention symbols tabulated by [`next_target`] and [`transition`] (nine intentions and the
+/// start symbol).
+pub const SYMBOLS: usize = 10;
 
 /// The flat prior.
 pub fn flat() -> FlatPrior {

@@ -496,6 +496,10 @@ impl Experiment for Cad120 {
             "inference_targets_scored": r0.inference_targets,
             "targets_per_second": r0.inference_targets as f64 / r0.inference_seconds.max(1e-12),
             "trajectory_predictions_per_second": r0.inference_predictions as f64 / r0.inference_seconds.max(1e-12),
+            "inference_check": {
+                "current_log_posterior_max_abs_difference": r0.inference_current_max_difference,
+                "next_target_probability_max_abs_difference": r0.inference_next_max_difference,
+            },
             "train_seconds": r0.train_seconds,
             "train_seconds_per_repetition": reps.iter().map(|r| r.train_seconds).collect::<Vec<_>>(),
             "seconds": started.elapsed().as_secs_f64(),
