@@ -85,6 +85,19 @@ pub enum Error {
         /// Which constraint could not be met.
         what: String,
     },
+    /// A roadmap that cannot serve a request: a scene whose start or goal connects to no
+    /// roadmap node, a goal no graph path reaches, a state that is not in the graph.
+    #[error("roadmap: {what}")]
+    Roadmap {
+        /// What is wrong.
+        what: String,
+    },
+    /// An error of the inverse-optimal-control core (demonstrations, learning, exact inference).
+    #[error(transparent)]
+    Ioc(#[from] ioc_core::Error),
+    /// A `SoftStar` inference error.
+    #[error(transparent)]
+    SoftStar(#[from] softstar::Error),
 }
 
 /// Result with [`Error`].
