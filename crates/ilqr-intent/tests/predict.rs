@@ -29,21 +29,36 @@ fn setup(
     m: usize,
     observed: usize,
 ) -> (Predictor, Observation, Vec<Candidate>, usize) {
-    let mut r = rng(seed);
-    // Intentions share the dynamics (required by the predictor) and differ in their costs.
-    let base = random_model(&mut r, n, m);
-    let models: Vec<_> = (0..3).map(|_| random_costs_like(&mut r, &base)).collect();
-    let goal = gaussian_vector(&mut r, n, 1.0);
-    let horizon = observed + 5;
-    let policy = Policy::new(&models[1], horizon, &goal).unwrap();
-    let demo = policy
-        .sample(&gaussian_vector(&mut r, n, 1.0), &mut r)
-        .unwrap();
+    let (predictor, demo, candidates) = fixture(seed, n, m, observed, false);
     let obs = Observation::new(
         demo.states().columns(0, observed + 1).into_owned(),
         demo.actions().columns(0, observed).into_owned(),
     )
     .unwrap();
+    (predictor, obs, candidates, observed + 5)
+}
+
+/// Three intentions sharing random dynamics, a trajectory of intention 1 towards the first
+/// candidate's goal (horizon `steps + 5`), and twelve candidates; with `sparse_goals`, some
+/// candidate goals get a zero component (as hand goals have), which takes the sparse path of
+/// the quadratic term. The random draws are the same either way.
+fn fixture(
+    seed: u64,
+    n: usize,
+    m: usize,
+    steps: usize,
+    sparse_goals: bool,
+) -> (Predictor, ilqr_intent::Demonstration, Vec<Candidate>) {
+    let mut r = rng(seed);
+    // Intentions share the dynamics (required by the predictor) and differ in their costs.
+    let base = random_model(&mut r, n, m);
+    let models: Vec<_> = (0..3).map(|_| random_costs_like(&mut r, &base)).collect();
+    let goal = gaussian_vector(&mut r, n, 1.0);
+    let horizon = steps + 5;
+    let demo = Policy::new(&models[1], horizon, &goal)
+        .unwrap()
+        .sample(&gaussian_vector(&mut r, n, 1.0), &mut r)
+        .unwrap();
     let predictor = Predictor::new(
         models
             .into_iter()
@@ -52,7 +67,7 @@ fn setup(
                 avg_step_distance: 0.3,
             })
             .collect(),
-        observed + 20,
+        steps + 20,
         vec![0, 1],
     )
     .unwrap();
@@ -62,13 +77,17 @@ fn setup(
         duration: Some(horizon),
     }];
     for i in 0..11 {
+        let mut goal = gaussian_vector(&mut r, n, 1.0);
+        if sparse_goals && i % 3 == 0 {
+            goal[n - 1] = 0.0;
+        }
         candidates.push(Candidate {
-            goal: gaussian_vector(&mut r, n, 1.0),
+            goal,
             intention: i % 3,
-            duration: if i % 2 == 0 { None } else { Some(observed + i) },
+            duration: if i % 2 == 0 { None } else { Some(steps + i) },
         });
     }
-    (predictor, obs, candidates, horizon)
+    (predictor, demo, candidates)
 }
 
 proptest! {
@@ -387,50 +406,15 @@ fn assert_stream_matches(
     assert_eq!(stream.to_posterior(candidates), reference);
 }
 
-/// `setup`'s models and candidates with the whole sampled trajectory (`steps` steps).
+/// `setup`'s models and candidates (some goals sparse) with the whole sampled trajectory
+/// (`steps` steps).
 fn trajectory(
     seed: u64,
     n: usize,
     m: usize,
     steps: usize,
 ) -> (Predictor, DMatrix<f64>, DMatrix<f64>, Vec<Candidate>) {
-    let mut r = rng(seed);
-    let base = random_model(&mut r, n, m);
-    let models: Vec<_> = (0..3).map(|_| random_costs_like(&mut r, &base)).collect();
-    let goal = gaussian_vector(&mut r, n, 1.0);
-    let demo = Policy::new(&models[1], steps + 5, &goal)
-        .unwrap()
-        .sample(&gaussian_vector(&mut r, n, 1.0), &mut r)
-        .unwrap();
-    let predictor = Predictor::new(
-        models
-            .into_iter()
-            .map(|model| IntentionModel {
-                model,
-                avg_step_distance: 0.3,
-            })
-            .collect(),
-        steps + 20,
-        vec![0, 1],
-    )
-    .unwrap();
-    let mut candidates = vec![Candidate {
-        goal,
-        intention: 1,
-        duration: Some(steps + 5),
-    }];
-    for i in 0..11 {
-        let mut goal = gaussian_vector(&mut r, n, 1.0);
-        // Zero components, as in hand goals, take the sparse path of the quadratic term.
-        if i % 3 == 0 {
-            goal[n - 1] = 0.0;
-        }
-        candidates.push(Candidate {
-            goal,
-            intention: i % 3,
-            duration: if i % 2 == 0 { None } else { Some(steps + i) },
-        });
-    }
+    let (predictor, demo, candidates) = fixture(seed, n, m, steps, true);
     (
         predictor,
         demo.states().columns(0, steps + 1).into_owned(),
