@@ -18,7 +18,7 @@ cargo xtask: project automation for large-scale-ioc
 
 USAGE:
     cargo xtask reproduce-paper [--quick] [--only EXP,...] [--out DIR] [--datasets DIR] [--char-data DIR]
-                                [--statsbomb DIR] [--metrica DIR] [--cad120 DIR]
+                                [--statsbomb DIR] [--metrica DIR] [--cad120 DIR] [--wam DIR]
     cargo xtask infer --mdp FILE --theta FILE [--method exact|softstar|softvi|beam] [...]
     cargo xtask learn --mdp FILE [--method exact|softstar|beam] [--epochs N] [...]
     cargo xtask help
@@ -43,6 +43,10 @@ OPTIONS:
                       [default: <datasets>/metrica]; give either or both
     --cad120 DIR      a CAD-120 folder (Subject<N>_annotations/ side by side) for the cad120
                       experiment [default: none: the seeded simulator generates the data]
+    --wam DIR         recorded WAM demonstrations for the wam experiment: a wam-dataset/1
+                      folder (dataset.json) or task folders approach-right/, approach-left/,
+                      can-moving/ of <name>.json + <name>.csv pairs [default: none: the
+                      seeded demonstrators generate them]
     -h, --help        print this help
 ";
 
@@ -57,6 +61,7 @@ struct ReproduceArgs {
     statsbomb: Option<PathBuf>,
     metrica: Option<PathBuf>,
     cad120: Option<PathBuf>,
+    wam: Option<PathBuf>,
 }
 
 /// The workspace root (the parent of this crate's manifest directory).
@@ -115,6 +120,9 @@ fn parse_reproduce(args: impl IntoIterator<Item = String>) -> Result<Option<Repr
             "--cad120" => {
                 out.cad120 = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
             }
+            "--wam" => {
+                out.wam = Some(flag_value(&name, inline.as_deref(), &mut it)?.into());
+            }
             other => {
                 bail!("unknown argument `{other}` for reproduce-paper (see `cargo xtask --help`)")
             }
@@ -152,6 +160,7 @@ fn reproduce_paper(args: ReproduceArgs) -> Result<bool> {
     ctx.statsbomb = args.statsbomb;
     ctx.metrica = args.metrica;
     ctx.cad120 = args.cad120;
+    ctx.wam = args.wam;
     report::run_all(&ctx, &selected)
 }
 

@@ -37,6 +37,12 @@ pub struct ContinuousParams {
     pub noise_std: f64,
     /// The fit (ilqr-intent's optimiser). Default: 300 full-batch iterations, step 0.5.
     pub fit: FitParams,
+    /// How waypoint times relate to progress along the path. Default
+    /// [`ProgressProfile::Uniform`].
+    pub progress: ProgressProfile,
+    /// Where the fit starts: `M = w[0] I` on the actions, `M_f = w[1] I` and `M_w = w[2] I`
+    /// on the positions ([`waypoint_lqr::arm::initial_model_scaled`]). Default `[1, 1, 1]`.
+    pub initial_weights: [f64; 3],
 }
 
 impl Default for ContinuousParams {
@@ -51,8 +57,50 @@ impl Default for ContinuousParams {
                 learning_rate: 0.5,
                 ..FitParams::default()
             },
+            initial_weights: [1.0; 3],
+            progress: ProgressProfile::Uniform,
         }
     }
+}
+
+/// Where along a planner's path the waypoint at phase `t / T` is put.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProgressProfile {
+    /// At fraction `t / T` of the path (constant speed along the path's timing).
+    Uniform,
+    /// At the fraction of their own joint-space path that the training demonstrations have
+    /// covered by phase `t / T`, averaged over them ([`demonstrated_progress`]): demonstrations
+    /// start and end slowly (a bell-shaped speed profile), so at a quarter of the time they have
+    /// covered much less than a quarter of their path, and uniform waypoints would sit ahead
+    /// of them.
+    Demonstrated,
+}
+
+/// The fraction of its joint-space arc length a trajectory has covered at each of the
+/// `steps + 1` evenly spaced phase times (from 0 to 1; linear for a trajectory that does not
+/// move). O(n + steps).
+#[must_use]
+pub fn demonstrated_progress(traj: &Trajectory, steps: usize) -> Vec<f64> {
+    let qs = resample(traj.times(), traj.configs(), steps);
+    let mut at = Vec::with_capacity(qs.len());
+    let mut total = 0.0;
+    at.push(0.0);
+    for w in qs.windows(2) {
+        total += w[0].distance(&w[1]);
+        at.push(total);
+    }
+    if total > 0.0 && total.is_finite() {
+        for x in &mut at {
+            *x /= total;
+        }
+        at[steps] = 1.0;
+    } else {
+        for (k, x) in at.iter_mut().enumerate() {
+            *x = k as f64 / steps as f64;
+        }
+    }
+    at
 }
 
 /// [`ContinuousParams`] checked by [`ContinuousParams::validate`].
@@ -170,15 +218,20 @@ pub fn lqr_demonstration(traj: &Trajectory, steps: usize) -> Result<LqrDemonstra
 }
 
 /// The waypoints of a planner's `path` over `steps` steps: `count` targets at rest, spread by
-/// `timing`. [`Error::Lqr`] for an empty path.
+/// `timing` and the `progress` profile ([`Waypoints::resample_with_progress`]; `[0, 1]` for
+/// uniform progress). [`Error::Lqr`] for an empty path or an invalid profile.
 pub fn path_waypoints(
     path: &[Config],
     steps: usize,
     count: usize,
     timing: PathTiming,
+    progress: &[f64],
 ) -> Result<Waypoints> {
     let configs: Vec<DVector<f64>> = path.iter().map(vector).collect();
-    Ok(Waypoints::resample(&configs, steps, count, timing)?.map_targets(arm::goal)?)
+    Ok(
+        Waypoints::resample_with_progress(&configs, steps, count, timing, progress)?
+            .map_targets(arm::goal)?,
+    )
 }
 
 /// A fitted continuous model.
@@ -188,6 +241,8 @@ pub struct ContinuousModel {
     params: ContinuousParams,
     /// Mean log-likelihood per training demonstration at the fitted parameters.
     pub log_likelihood: f64,
+    /// The progress profile waypoints are placed by (`[0, 1]`: uniform).
+    progress: Vec<f64>,
 }
 
 /// Fits the waypoint LQR on `demos`, each a demonstration with the graph path its waypoints
@@ -207,15 +262,30 @@ pub fn fit(
             what: "no demonstrations to fit the continuous model on".into(),
         });
     }
+    let progress = match p.progress {
+        ProgressProfile::Uniform => vec![0.0, 1.0],
+        ProgressProfile::Demonstrated => {
+            let mut mean = vec![0.0; p.steps + 1];
+            for (traj, _) in demos {
+                for (m, x) in mean.iter_mut().zip(demonstrated_progress(traj, p.steps)) {
+                    *m += x / demos.len() as f64;
+                }
+            }
+            // The average of profiles from 0 to 1; pin the ends against rounding.
+            mean[0] = 0.0;
+            mean[p.steps] = 1.0;
+            mean
+        }
+    };
     let guided: Vec<WaypointDemo> = demos
         .iter()
         .map(|(traj, path)| {
             let demo = lqr_demonstration(traj, p.steps)?;
-            let wps = path_waypoints(path, p.steps, p.waypoints, p.timing)?;
+            let wps = path_waypoints(path, p.steps, p.waypoints, p.timing, &progress)?;
             Ok(WaypointDemo::new(demo, wps)?)
         })
         .collect::<Result<_>>()?;
-    let initial = arm::initial_model(DOF, dt(p.steps), p.noise_std)?;
+    let initial = arm::initial_model_scaled(DOF, dt(p.steps), p.noise_std, p.initial_weights)?;
     let (mask_m, mask_f, mask_w) = arm::masks(DOF);
     let spec = WaypointFitSpec::new(initial, mask_m, mask_f, mask_w)?;
     let fitted = spec.fit(&params.fit, &guided)?;
@@ -223,6 +293,7 @@ pub fn fit(
         log_likelihood: fitted.log_likelihood / guided.len() as f64,
         model: fitted.model,
         params: p.clone(),
+        progress,
     })
 }
 
@@ -231,6 +302,12 @@ impl ContinuousModel {
     #[must_use]
     pub fn model(&self) -> &WaypointModel {
         &self.model
+    }
+
+    /// The progress profile its waypoints are placed by (`k / P -> progress[k]`).
+    #[must_use]
+    pub fn progress(&self) -> &[f64] {
+        &self.progress
     }
 
     /// A copy with the waypoint cost removed (`M_w = 0`): the same `M`, `M_f`, guided only
@@ -242,12 +319,13 @@ impl ContinuousModel {
             model: WaypointModel::without_waypoint_cost(self.model.base().clone()),
             params: self.params.clone(),
             log_likelihood: self.log_likelihood,
+            progress: self.progress.clone(),
         }
     }
 
     fn policy_inputs(&self, path: &[Config], goal: &Config) -> Result<(Waypoints, DVector<f64>)> {
         let p = &self.params;
-        let wps = path_waypoints(path, p.steps, p.waypoints, p.timing)?;
+        let wps = path_waypoints(path, p.steps, p.waypoints, p.timing, &self.progress)?;
         Ok((wps, arm::goal(&vector(goal))))
     }
 

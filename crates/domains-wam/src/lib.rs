@@ -21,7 +21,7 @@ pub mod world;
 
 pub use arm::{Arm, ArmPose, Attachment, CapsuleSpec, MAX_CAPSULES, WAM_CAPSULES, WAM_SELF_PAIRS};
 pub use config::{Config, DOF, JointLimits, WAM_LOWER, WAM_UPPER};
-pub use continuous::{ContinuousModel, ContinuousParams, ValidContinuousParams};
+pub use continuous::{ContinuousModel, ContinuousParams, ProgressProfile, ValidContinuousParams};
 pub use error::{Error, Result};
 pub use generate::{SceneParams, ValidSceneParams, generate_scene};
 pub use geometry::{Capsule, Obb, Segment};

@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, reason = "tests")]
 
-use domains_wam::continuous::{self, ContinuousParams};
+use domains_wam::continuous::{self, ContinuousParams, ProgressProfile};
 use domains_wam::{Config, DOF, Trajectory};
 use waypoint_lqr::arm;
 
@@ -172,5 +172,93 @@ fn bad_input_is_a_typed_error() {
     assert!(continuous::fit(&[], &params).is_err());
     let one = Trajectory::new(vec![0.0], vec![config(|_| 0.0)]).unwrap();
     assert!(continuous::lqr_demonstration(&one, 10).is_err());
-    assert!(continuous::path_waypoints(&[], 10, 3, waypoint_lqr::PathTiming::ArcLength).is_err());
+    assert!(
+        continuous::path_waypoints(&[], 10, 3, waypoint_lqr::PathTiming::ArcLength, &[0.0, 1.0])
+            .is_err()
+    );
+}
+
+#[test]
+fn demonstrated_progress_follows_the_speed_profile_and_places_waypoints_better() {
+    // A straight minimum-jerk motion sampled evenly in time: its progress is the minimum-jerk
+    // profile 10u^3 - 15u^4 + 6u^5, far from uniform (0.10 at a quarter of the time).
+    let a = config(|_| 0.0);
+    let b = config(|i| 1.0 + 0.1 * i as f64);
+    let n = 201;
+    let configs = (0..n)
+        .map(|k| {
+            let u = f64::from(k) / f64::from(n - 1);
+            let s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
+            a.lerp(&b, s)
+        })
+        .collect();
+    let times = (0..n).map(|k| f64::from(k) * 0.01).collect();
+    let traj = Trajectory::new(times, configs).unwrap();
+    let p = continuous::demonstrated_progress(&traj, 20);
+    assert_eq!(p.len(), 21);
+    assert!(p[0].abs() < 1e-15 && (p[20] - 1.0).abs() < 1e-15);
+    assert!(p.windows(2).all(|w| w[1] >= w[0]));
+    for (k, x) in p.iter().enumerate() {
+        let u = k as f64 / 20.0;
+        let s = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);
+        assert!((x - s).abs() < 1e-3, "phase {u}: {x} vs {s}");
+    }
+    // A motion that does not move: uniform.
+    let still = Trajectory::new(vec![0.0, 1.0], vec![a, a]).unwrap();
+    let q = continuous::demonstrated_progress(&still, 4);
+    assert!(
+        q.iter()
+            .zip([0.0, 0.25, 0.5, 0.75, 1.0])
+            .all(|(x, y)| (x - y).abs() < 1e-15)
+    );
+
+    // Fitting on detours whose coarse paths were taken evenly in time: placing the waypoints
+    // by the demonstrated progress puts them where the demonstrations are at those times, and
+    // the fit explains the demonstrations better than with uniform progress.
+    let mut trajs = Vec::new();
+    let mut paths = Vec::new();
+    for k in 0..5 {
+        let off = 0.04 * k as f64;
+        let a = config(|i| off + 0.02 * i as f64);
+        let b = config(|i| 1.0 - off - 0.01 * i as f64);
+        let via = config(|i| if i % 2 == 0 { 1.2 + off } else { -0.3 - off });
+        trajs.push(detour(&a, &via, &b, 60, 2.0));
+        paths.push(
+            (0..=6)
+                .map(|j| trajs[k].configs()[(j * 59) / 6])
+                .collect::<Vec<_>>(),
+        );
+    }
+    let demos: Vec<(&Trajectory, &[Config])> = trajs
+        .iter()
+        .zip(&paths)
+        .map(|(t, p)| (t, p.as_slice()))
+        .collect();
+    let fit = |progress| {
+        let params = ContinuousParams {
+            steps: 30,
+            waypoints: 5,
+            progress,
+            fit: ilqr_intent::FitParams {
+                iterations: 80,
+                learning_rate: 0.5,
+                ..ilqr_intent::FitParams::default()
+            },
+            ..ContinuousParams::default()
+        }
+        .validate()
+        .unwrap();
+        continuous::fit(&demos, &params).unwrap()
+    };
+    let uniform = fit(ProgressProfile::Uniform);
+    let shown = fit(ProgressProfile::Demonstrated);
+    assert_eq!(uniform.progress(), &[0.0, 1.0]);
+    assert_eq!(shown.progress().len(), 31);
+    assert!(shown.progress()[7] < 0.2, "{:?}", shown.progress());
+    assert!(
+        shown.log_likelihood > uniform.log_likelihood,
+        "demonstrated {} vs uniform {}",
+        shown.log_likelihood,
+        uniform.log_likelihood
+    );
 }

@@ -11,7 +11,7 @@ use std::sync::OnceLock;
 use domains_wam::ioc::features::{F_CONSTANT, F_GOAL_DISTANCE, F_LENGTH, SAMPLES_PER_EDGE};
 use domains_wam::ioc::{
     BoundCoefficients, FeatureKind, NUM_FEATURES, PathDistribution, WamProcess, feature_table,
-    floor_for, most_likely_path, theta_lower_bounds,
+    floor_for, most_likely_path, theta_lower_bounds, weighted_path,
 };
 use domains_wam::roadmap_smooth::{shortcut, to_trajectory};
 use domains_wam::{Arm, Task, TaskEvaluator, TaskParams};
@@ -282,6 +282,66 @@ fn most_likely_path_is_the_least_cost_path() {
         // ... and, being one path, costs at least the soft minimum over all paths.
         let exact = ExactEngine::sparse().solve(&p, &theta).expect("exact");
         assert!(best.cost >= -exact.log_partition - 1e-9);
+        // Weighted A*: a path of the graph within `weight` times the least cost.
+        for w in [1.0, 1.5, 3.0] {
+            let near = weighted_path(p, &theta, w, None).expect("weighted path");
+            near.demonstration()
+                .validate(&p)
+                .expect("a path of the graph");
+            assert!(
+                near.cost >= best.cost - 1e-9 && near.cost <= w * best.cost + 1e-9,
+                "weight {w}: {} vs least {}",
+                near.cost,
+                best.cost
+            );
+        }
+        assert!(weighted_path(p, &theta, 0.5, None).is_err());
+        assert!(weighted_path(p, &theta, f64::NAN, None).is_err());
+    }
+}
+
+proptest! {
+    #![proptest_config(common::cases(6))]
+
+    /// The A* heuristic never exceeds the least cost to go (Bellman-Ford over the scene
+    /// graph), and is informative at the start.
+    #[test]
+    fn path_cost_bound_is_below_the_least_cost_to_go(i in 0usize..3, seed in 0u64..1000) {
+        let p = process(i);
+        let theta = random_theta(seed, p.floor(), 0.0, false);
+        let n = p.graph().num_states();
+        let mut to_go = vec![f64::INFINITY; n];
+        to_go[p.graph().goal_state() as usize] = 0.0;
+        let mut out = Vec::new();
+        for _ in 0..n {
+            let mut changed = false;
+            for s in 0..n as u32 {
+                if p.is_goal(&s) {
+                    continue;
+                }
+                out.clear();
+                p.successors(&s, &mut out);
+                for tr in &out {
+                    let d = p.cost(&s, tr.action, &theta) + to_go[tr.next as usize];
+                    if d < to_go[s as usize] {
+                        to_go[s as usize] = d;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        for s in 0..n as u32 {
+            let b = p.path_cost_bound(s, &theta);
+            prop_assert!(b <= to_go[s as usize] + 1e-9, "state {s}: bound {b} > {}", to_go[s as usize]);
+        }
+        let s0 = p.start();
+        let (b0, c0) = (p.path_cost_bound(s0, &theta), to_go[s0 as usize]);
+        prop_assert!(b0 > 0.3 * c0, "bound at the start {b0} vs least cost {c0}");
+        // Tighter than the soft bound wherever both are finite.
+        prop_assert!(b0 >= p.cost_to_go_bound(&s0, &theta).max(0.0) - 1e-9);
     }
 }
 

@@ -88,17 +88,43 @@ pub fn masks(joints: usize) -> (Mask, Mask, Mask) {
 }
 
 /// A starting model: `M` the identity on the action block, `M_f` and `M_w` the identity on
-/// the positions. Errors as [`dynamics`]. O(J^3).
+/// the positions ([`initial_model_scaled`] with unit weights). Errors as [`dynamics`].
+/// O(J^3).
 pub fn initial_model(joints: usize, dt: f64, noise_std: f64) -> Result<WaypointModel> {
+    initial_model_scaled(joints, dt, noise_std, [1.0; 3])
+}
+
+/// A starting model with `M = w[0] I` on the action block, `M_f = w[1] I` and
+/// `M_w = w[2] I` on the positions. The scales matter to a gradient fit that starts there:
+/// with unit weights a model over `T` steps of joint velocities (rad per unit phase) pays
+/// about `T |v|^2` to move and 1 per squared radian to miss its goal, so it starts out
+/// preferring to stay put and the fit must first grow `M_f` by orders of magnitude.
+/// [`ilqr_intent::Error::InvalidParameter`] for a weight that is not finite and positive;
+/// otherwise errors as [`dynamics`]. O(J^3).
+pub fn initial_model_scaled(
+    joints: usize,
+    dt: f64,
+    noise_std: f64,
+    weights: [f64; 3],
+) -> Result<WaypointModel> {
+    if let Some(w) = weights.iter().find(|w| !(w.is_finite() && **w > 0.0)) {
+        return Err(ilqr_intent::Error::InvalidParameter {
+            name: "weights",
+            reason: format!("initial weights must be finite and positive, got {w}"),
+        }
+        .into());
+    }
     let dynm = dynamics(joints, dt, noise_std)?;
     let n = state_dim(joints);
     let mut m = DMatrix::zeros(n + joints, n + joints);
-    let mut positions = DMatrix::zeros(n, n);
+    let mut goal = DMatrix::zeros(n, n);
+    let mut waypoint = DMatrix::zeros(n, n);
     for i in 0..joints {
-        m[(i, i)] = 1.0;
-        positions[(i, i)] = 1.0;
+        m[(i, i)] = weights[0];
+        goal[(i, i)] = weights[1];
+        waypoint[(i, i)] = weights[2];
     }
-    WaypointModel::new(LqrModel::new(dynm, m, positions.clone())?, positions)
+    WaypointModel::new(LqrModel::new(dynm, m, goal)?, waypoint)
 }
 
 /// The state `[q, q_dot, q_ddot, 1]` from three vectors of one length `J >= 1`.

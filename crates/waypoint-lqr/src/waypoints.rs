@@ -134,6 +134,27 @@ impl Waypoints {
         count: usize,
         timing: PathTiming,
     ) -> Result<Self> {
+        Self::resample_with_progress(path, horizon, count, timing, &[0.0, 1.0])
+    }
+
+    /// [`Waypoints::resample`] with a progress profile: the waypoint at time `t` takes the
+    /// path point at fraction `progress(t / T)` of the path's duration (under `timing`), where
+    /// `progress` is the piecewise-linear function through `(k / P, progress[k])`,
+    /// `k = 0..=P`. `[0, 1]` is the identity (constant speed along the timing); a profile
+    /// measured on demonstrations (the fraction of their path covered by each time) places
+    /// the waypoints where demonstrations are at those times, e.g. slow starts and ends.
+    ///
+    /// [`ilqr_intent::Error::InvalidParameter`] for a profile of fewer than two entries, not
+    /// finite, outside `[0, 1]`, decreasing, or not from 0 to 1; otherwise errors as
+    /// [`Waypoints::resample`]. O(L d + count (d + log L) + P).
+    pub fn resample_with_progress(
+        path: &[DVector<f64>],
+        horizon: usize,
+        count: usize,
+        timing: PathTiming,
+        progress: &[f64],
+    ) -> Result<Self> {
+        check_progress(progress)?;
         check_horizon(horizon)?;
         let Some(first) = path.first() else {
             return Err(ilqr_intent::Error::Empty {
@@ -160,10 +181,8 @@ impl Waypoints {
             .map(|j| {
                 // round(j T / (count + 1)) in integers (half rounds up).
                 let t = (2 * j * horizon + count + 1) / (2 * (count + 1));
-                (
-                    t,
-                    interpolate(path, knots.as_deref(), t as f64 / horizon as f64),
-                )
+                let u = along(progress, t as f64 / horizon as f64);
+                (t, interpolate(path, knots.as_deref(), u))
             })
             .collect();
         Self::new(horizon, points)
@@ -290,7 +309,44 @@ fn knots(path: &[DVector<f64>], timing: PathTiming) -> Result<Option<Vec<f64>>> 
     Ok(Some(at))
 }
 
-/// The path's piecewise-linear interpolation at fraction `u` in `[0, 1)` of its duration.
+/// Checks a progress profile (see [`Waypoints::resample_with_progress`]).
+fn check_progress(progress: &[f64]) -> Result<()> {
+    let bad = |reason: String| -> Result<()> {
+        Err(ilqr_intent::Error::InvalidParameter {
+            name: "progress",
+            reason,
+        }
+        .into())
+    };
+    if progress.len() < 2 {
+        return bad(format!("needs at least 2 entries, got {}", progress.len()));
+    }
+    if let Some((k, x)) = progress
+        .iter()
+        .enumerate()
+        .find(|(_, x)| !(x.is_finite() && (0.0..=1.0).contains(*x)))
+    {
+        return bad(format!("entry {k} is {x}, outside [0, 1]"));
+    }
+    if let Some(k) = progress.windows(2).position(|w| w[1] < w[0]) {
+        return bad(format!("decreases after entry {k}"));
+    }
+    if progress[0] != 0.0 || (progress[progress.len() - 1] - 1.0).abs() > 1e-12 {
+        return bad("must start at 0 and end at 1".into());
+    }
+    Ok(())
+}
+
+/// The piecewise-linear profile through `(k / P, progress[k])` at `u` in `[0, 1]`.
+fn along(progress: &[f64], u: f64) -> f64 {
+    let p = (progress.len() - 1) as f64;
+    let x = (u * p).clamp(0.0, p);
+    let k = (x.floor() as usize).min(progress.len() - 2);
+    let frac = x - k as f64;
+    progress[k] + (progress[k + 1] - progress[k]) * frac
+}
+
+/// The path's piecewise-linear interpolation at fraction `u` in `[0, 1]` of its duration.
 fn interpolate(path: &[DVector<f64>], knots: Option<&[f64]>, u: f64) -> DVector<f64> {
     let Some(knots) = knots else {
         return path[0].clone();

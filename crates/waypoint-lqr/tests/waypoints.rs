@@ -201,3 +201,53 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn progress_profiles_move_waypoints_along_the_path() {
+    // A straight 1-D path from 0 to 10 over T = 10 with 4 waypoints at t = 2, 4, 6, 8.
+    let path = [v(&[0.0]), v(&[10.0])];
+    let at = |progress: &[f64]| -> Vec<f64> {
+        Waypoints::resample_with_progress(&path, 10, 4, PathTiming::ArcLength, progress)
+            .unwrap()
+            .targets()
+            .iter()
+            .map(|w| w[0])
+            .collect()
+    };
+    let plain = Waypoints::resample(&path, 10, 4, PathTiming::ArcLength).unwrap();
+    assert_eq!(
+        Waypoints::resample_with_progress(&path, 10, 4, PathTiming::ArcLength, &[0.0, 1.0])
+            .unwrap(),
+        plain
+    );
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12);
+    assert!(close(&at(&[0.0, 0.5, 1.0]), &[2.0, 4.0, 6.0, 8.0]));
+    // Slow start: a fifth of the time covers a tenth of the path, the rest is even.
+    // Waypoints at u = 0.2, 0.4, 0.6, 0.8: 0.1, then 0.1 + 0.9 (u - 0.2) / 0.8.
+    let slow = [0.0, 0.1, 0.325, 0.55, 0.775, 1.0];
+    assert!(
+        close(&at(&slow), &[1.0, 3.25, 5.5, 7.75]),
+        "{:?}",
+        at(&slow)
+    );
+    // A profile that is already at the end puts every later waypoint at the end.
+    assert!(close(&at(&[0.0, 1.0, 1.0]), &[4.0, 8.0, 10.0, 10.0]));
+    for bad in [
+        &[0.0][..],
+        &[0.0, 0.6, 0.5, 1.0],
+        &[0.1, 1.0],
+        &[0.0, 0.9],
+        &[0.0, f64::NAN, 1.0],
+        &[0.0, 1.5, 1.0],
+    ] {
+        let e = Waypoints::resample_with_progress(&path, 10, 4, PathTiming::ArcLength, bad)
+            .unwrap_err();
+        assert!(
+            matches!(
+                &e,
+                Error::Lqr(ilqr_intent::Error::InvalidParameter { name, .. }) if *name == "progress"
+            ),
+            "{bad:?}: {e}"
+        );
+    }
+}

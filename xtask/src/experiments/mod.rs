@@ -7,6 +7,7 @@ mod char;
 mod comparison;
 mod soccer;
 mod synthetic;
+mod wam;
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -32,6 +33,10 @@ pub struct Context {
     /// `--cad120 DIR`: a real CAD-120 folder for the cad120 experiment (without it, the
     /// seeded simulator of `domains-cad120` generates the data in memory).
     pub cad120: Option<PathBuf>,
+    /// `--wam DIR`: recorded WAM demonstrations for the wam experiment (a `wam-dataset/1`
+    /// folder, or one folder of scene/trajectory pairs per task); without it, the seeded
+    /// demonstrators of `domains-wam` generate them.
+    pub wam: Option<PathBuf>,
     /// Shared progress display; add bars with [`Context::spinner`] / [`Context::bar`].
     pub progress: MultiProgress,
 }
@@ -47,6 +52,7 @@ impl Context {
             statsbomb: None,
             metrica: None,
             cad120: None,
+            wam: None,
             progress: MultiProgress::new(),
         }
     }
@@ -132,6 +138,7 @@ pub fn registry() -> Vec<Box<dyn Experiment>> {
         Box::new(char::Char),
         Box::new(soccer::Soccer),
         Box::new(cad120::Cad120),
+        Box::new(wam::Wam),
     ]
 }
 

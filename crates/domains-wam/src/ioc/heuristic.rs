@@ -334,6 +334,35 @@ impl SceneBounds {
         }
     }
 
+    /// A lower bound on the least *cost* of a path from `s` to the goal (not the soft value):
+    /// `c0 H(s) + max(D_theta(s), c1 D(s) + g G(s))` for `c0 >= 0` — every transition costs at
+    /// least `c0` plus its length and destination terms, and a path has at least `H(s)`
+    /// transitions — else the terms without `c0`, floored at 0 (costs are non-negative where a
+    /// least-cost path is asked for). It omits the soft bound's path-counting terms (`ln K` per
+    /// hop and `-ln W`), so for A* it is tighter than [`SceneBounds::bound`] by about `ln K` per
+    /// remaining transition. `0` at the goal, `+inf` where no path exists even unblocked. O(1).
+    #[must_use]
+    pub fn path_cost_bound(
+        &self,
+        s: u32,
+        c: &BoundCoefficients,
+        theta_distances: Option<&[f64]>,
+    ) -> f64 {
+        let i = s as usize;
+        let Some(&h) = self.hops.get(i) else {
+            return 0.0;
+        };
+        if h == 0 {
+            return 0.0;
+        }
+        if h == u32::MAX {
+            return f64::INFINITY;
+        }
+        let separate = c.c1 * self.length[i] + c.g * self.goal_sum[i];
+        let base = theta_distances.map_or(separate, |d| d[i].max(separate));
+        (c.c0.max(0.0) * f64::from(h) + base).max(0.0)
+    }
+
     /// The least weight `D_theta(s)` of a path from each state to the goal in the unblocked
     /// graph, a transition into `t` weighing `c1 len + phi_theta(t)`, where `phi_theta(t)` is
     /// what every transition into `t` costs beyond `c0` because of its last sample (its

@@ -21,5 +21,5 @@ pub mod process;
 
 pub use features::{EdgeFeaturizer, FeatureInfo, FeatureKind, NUM_FEATURES, feature_table};
 pub use heuristic::{BoundCoefficients, SceneBounds, floor_for, theta_lower_bounds};
-pub use paths::{GraphPath, PathDistribution, most_likely_path};
+pub use paths::{GraphPath, PathDistribution, most_likely_path, weighted_path};
 pub use process::WamProcess;

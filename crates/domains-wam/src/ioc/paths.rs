@@ -5,9 +5,7 @@ use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
 
 use ioc_core::hash::FxBuild;
-use ioc_core::{
-    CostToGoBound, Demonstration, Inference, StateSpace, Successors, Transition, TransitionFeatures,
-};
+use ioc_core::{Demonstration, Inference, StateSpace, Successors, Transition, TransitionFeatures};
 use rand::Rng;
 use softstar::SoftStarParams;
 
@@ -79,9 +77,12 @@ impl Ord for Open {
 }
 
 /// The most likely path under `theta` — the least-cost start-to-goal path, since
-/// `P(path) ∝ e^{-cost}` — by A* with `max(0, h_hat)` from the admissible soft bound
-/// (`h_hat <= h_soft <= ` the least cost to go, so it is admissible for A* too; states are
-/// re-opened when reached more cheaply, so consistency is not needed). Costs must be
+/// `P(path) ∝ e^{-cost}` — by A* with [`WamProcess::path_cost_bound`], a lower bound on the
+/// least cost to go (the soft bound's per-transition and destination terms without its
+/// path-counting terms; the soft bound itself, `h_hat <= h_soft <=` the least cost, is also
+/// admissible but looser by about `ln K` per remaining transition, which made A* at learned
+/// weights expand hundreds of thousands of states on some scenes). States are re-opened when
+/// reached more cheaply, so consistency is not needed. Costs must be
 /// non-negative (true inside [`super::heuristic::theta_lower_bounds`]'s box).
 ///
 /// `max_expansions` caps the work (`None`: no cap). Errors: [`Error::Roadmap`] for a
@@ -92,12 +93,32 @@ pub fn most_likely_path(
     theta: &[f64],
     max_expansions: Option<usize>,
 ) -> Result<GraphPath> {
+    weighted_path(process, theta, 1.0, max_expansions)
+}
+
+/// A near-most-likely path by weighted A*: the heuristic of [`most_likely_path`] inflated by
+/// `weight >= 1`, so the path's cost is at most `weight` times the least (Pohl's bound; with
+/// re-opening it holds for any admissible heuristic) while the search expands far fewer
+/// states when the heuristic is loose. `weight = 1` is [`most_likely_path`]. Errors as
+/// [`most_likely_path`], and [`Error::InvalidParameter`] for a weight below 1 or not finite.
+pub fn weighted_path(
+    process: &WamProcess,
+    theta: &[f64],
+    weight: f64,
+    max_expansions: Option<usize>,
+) -> Result<GraphPath> {
+    if !(weight.is_finite() && weight >= 1.0) {
+        return Err(Error::param(
+            "weight",
+            format!("must be finite and at least 1, got {weight}"),
+        ));
+    }
     let start = process.start();
     let mut best: HashMap<u32, (f64, u32, u32), FxBuild> = HashMap::default();
     best.insert(start, (0.0, u32::MAX, u32::MAX));
     let h = |s: &u32| {
-        let v = process.cost_to_go_bound(s, theta);
-        if v.is_finite() { v.max(0.0) } else { 0.0 }
+        let v = process.path_cost_bound(*s, theta);
+        if v.is_finite() { weight * v } else { 0.0 }
     };
     let mut open = BinaryHeap::new();
     open.push(Open {

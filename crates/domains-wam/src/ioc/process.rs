@@ -131,6 +131,21 @@ impl WamProcess {
         d
     }
 
+    /// A lower bound on the least cost from `s` to the goal under `theta`
+    /// ([`SceneBounds::path_cost_bound`]): the A* heuristic of
+    /// [`super::most_likely_path`]. `0` for a `theta` the bound does not cover.
+    #[must_use]
+    pub fn path_cost_bound(&self, s: u32, theta: &[f64]) -> f64 {
+        if self.graph.is_goal(&s) {
+            return 0.0;
+        }
+        let Some(c) = self.bound_coefficients(theta) else {
+            return 0.0;
+        };
+        let d = self.theta_distances(theta, &c);
+        self.scene_bounds().path_cost_bound(s, &c, Some(&d))
+    }
+
     /// The per-transition lower bound's coefficients for `theta` on this scene (`None` for a
     /// `theta` of the wrong length or with a non-finite entry).
     #[must_use]
