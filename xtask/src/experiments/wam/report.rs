@@ -233,11 +233,13 @@ pub fn markdown(run: &RunInfo<'_>, tasks: &[TaskResult], figure: &Path) -> Strin
         md,
         "Data: {} ({}). Roadmap: {} nodes, {} directed edges ({}, {}). Per task: {:.0}% of \
          the demonstrations train, the rest are held-out test scenes; {} random scenes per \
-         trial; {} seeded trial(s). Graph IOC: ioc-core's learner with `SoftStar` (eps = {} \
-         nats), {} epochs, batch {}, L2 {}, weights boxed below by the heuristic's floor \
-         (constant >= {:.2}). Waypoint LQR: {} steps, {} waypoints from the most likely path, \
-         fitted for {} iterations on the training demonstrations paired with their scenes' \
-         least-cost paths; {} sampled trajectories judged per scene. Total {}.\n",
+         task, shared by the trials; {} seeded trial(s). Graph IOC: ioc-core's learner with \
+         `SoftStar` (eps = {} nats, at most {} pops per inference) on the demonstrations' \
+         projections (eq. 7.2), {} epochs, batch {}, L2 {}, weights boxed below by the \
+         heuristic's floor (constant >= {:.2}). Waypoint LQR: {} steps, {} waypoints from the \
+         most likely path (placed by the demonstrations' progress profile), fitted for {} \
+         iterations on the training demonstrations paired with their projections; {} sampled \
+         trajectories judged per scene. Details: `docs/wam-experiment.md`. Total {}.\n",
         run.source_kind,
         run.source_detail,
         run.roadmap.len(),
@@ -252,6 +254,7 @@ pub fn markdown(run: &RunInfo<'_>, tasks: &[TaskResult], figure: &Path) -> Strin
         plan.random_scenes,
         plan.trials,
         plan.epsilon,
+        plan.max_pops,
         plan.epochs,
         plan.batch_size,
         plan.l2,
