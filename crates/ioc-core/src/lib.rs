@@ -9,6 +9,7 @@ pub mod hash;
 pub mod inference;
 pub mod learner;
 pub mod numerics;
+pub mod path;
 pub mod synthetic;
 
 pub use demo::Demonstration;
@@ -24,3 +25,4 @@ pub use learner::{
     Checkpoint, EpochStats, Example, FittedModel, LastGood, Learner, LearnerParams, NoProgress,
     Progress, ThetaBox,
 };
+pub use path::{LeastCostPath, PathSearch, least_cost_path};

@@ -1,6 +1,5 @@
 //! The experiment registry: every experiment `reproduce-paper` can run, and what they share.
 
-mod astar;
 mod baselines;
 mod cad120;
 mod char;

@@ -1,11 +1,13 @@
 //! Paths of a learned model on a scene: the most likely graph path (A*) and the MaxEnt path
 //! distribution (samples from `SoftStar`'s explored subgraph).
 
-use std::cmp::Ordering;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::HashMap;
 
 use ioc_core::hash::FxBuild;
-use ioc_core::{Demonstration, Inference, StateSpace, Successors, Transition, TransitionFeatures};
+use ioc_core::{
+    Demonstration, Inference, PathSearch, StateSpace, Successors, TransitionFeatures,
+    least_cost_path,
+};
 use rand::Rng;
 use softstar::SoftStarParams;
 
@@ -48,34 +50,6 @@ impl GraphPath {
     }
 }
 
-/// Min-heap entry ordered by `f` (then by state, for a deterministic order).
-#[derive(Debug, Clone, Copy)]
-struct Open {
-    f: f64,
-    g: f64,
-    state: u32,
-}
-
-impl PartialEq for Open {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
-    }
-}
-impl Eq for Open {}
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .total_cmp(&self.f)
-            .then_with(|| other.state.cmp(&self.state))
-    }
-}
-
 /// The most likely path under `theta` — the least-cost start-to-goal path, since
 /// `P(path) ∝ e^{-cost}` — by A* with [`WamProcess::path_cost_bound`], a lower bound on the
 /// least cost to go (the soft bound's per-transition and destination terms without its
@@ -113,80 +87,32 @@ pub fn weighted_path(
             format!("must be finite and at least 1, got {weight}"),
         ));
     }
-    let start = process.start();
-    let mut best: HashMap<u32, (f64, u32, u32), FxBuild> = HashMap::default();
-    best.insert(start, (0.0, u32::MAX, u32::MAX));
-    let h = |s: &u32| {
-        let v = process.path_cost_bound(*s, theta);
-        if v.is_finite() { weight * v } else { 0.0 }
+    let search = PathSearch {
+        weight,
+        max_expansions,
+        max_states: None,
     };
-    let mut open = BinaryHeap::new();
-    open.push(Open {
-        f: h(&start),
-        g: 0.0,
-        state: start,
-    });
-    let mut buf: Vec<Transition<u32>> = Vec::new();
-    let mut expansions = 0usize;
-    while let Some(Open { g, state, .. }) = open.pop() {
-        if best.get(&state).is_some_and(|b| g > b.0) {
-            continue;
-        }
-        if process.is_goal(&state) {
-            return Ok(reconstruct(&best, state, g));
-        }
-        expansions += 1;
-        if max_expansions.is_some_and(|m| expansions > m) {
-            return Err(Error::Roadmap {
-                what: format!("most likely path: no goal within {expansions} expansions"),
-            });
-        }
-        buf.clear();
-        process.successors(&state, &mut buf);
-        for tr in &buf {
-            let c = process.cost(&state, tr.action, theta);
-            if !(c.is_finite() && c >= 0.0) {
-                return Err(Error::Roadmap {
-                    what: format!(
-                        "most likely path needs non-negative costs; transition {state} -> {} costs {c}",
-                        tr.next
-                    ),
-                });
-            }
-            let g2 = g + c;
-            if best.get(&tr.next).is_none_or(|b| g2 < b.0) {
-                best.insert(tr.next, (g2, state, tr.action));
-                open.push(Open {
-                    f: g2 + h(&tr.next),
-                    g: g2,
-                    state: tr.next,
-                });
-            }
-        }
-    }
-    Err(Error::Roadmap {
-        what: "most likely path: the goal is not reachable in the scene graph".into(),
-    })
-}
-
-fn reconstruct(best: &HashMap<u32, (f64, u32, u32), FxBuild>, goal: u32, cost: f64) -> GraphPath {
-    let mut states = vec![goal];
-    let mut actions = Vec::new();
-    let mut s = goal;
-    while let Some(&(_, parent, action)) = best.get(&s) {
-        if parent == u32::MAX {
-            break;
-        }
-        states.push(parent);
-        actions.push(action);
-        s = parent;
-    }
-    states.reverse();
-    actions.reverse();
-    GraphPath {
-        states,
-        actions,
-        cost,
+    match least_cost_path(
+        process,
+        theta,
+        |s| process.path_cost_bound(*s, theta),
+        &search,
+    ) {
+        Ok(p) => Ok(GraphPath {
+            states: p.states,
+            actions: p.actions,
+            cost: p.cost,
+        }),
+        Err(ioc_core::Error::TooLarge { limit }) => Err(Error::Roadmap {
+            what: format!("most likely path: no goal within {limit} expansions"),
+        }),
+        Err(ioc_core::Error::GoalUnreachable { .. }) => Err(Error::Roadmap {
+            what: "most likely path: the goal is not reachable in the scene graph".into(),
+        }),
+        Err(ioc_core::Error::InvalidParameter { reason, .. }) => Err(Error::Roadmap {
+            what: format!("most likely path: {reason}"),
+        }),
+        Err(e) => Err(e.into()),
     }
 }
 

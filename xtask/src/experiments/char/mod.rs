@@ -258,9 +258,20 @@ fn interpret(theta: &[f64], test: &[&Item]) -> Interpretation {
 /// largest probability `e^{-cost} / Z`), by A* with the process's admissible heuristic; `None`
 /// if it needs more than the plan's state limit.
 fn most_likely(item: &Item, theta: &[f64], plan: &Plan) -> Option<Vec<u8>> {
-    let (actions, _) =
-        super::astar::least_cost_path(item.process(), theta, plan.planner_max_states)?;
-    actions.iter().map(|&a| u8::try_from(a).ok()).collect()
+    let process = item.process();
+    let search = ioc_core::PathSearch {
+        max_states: Some(plan.planner_max_states),
+        ..ioc_core::PathSearch::default()
+    };
+    // The process's admissible soft bound is also a lower bound on the least cost.
+    let path = ioc_core::least_cost_path(
+        process,
+        theta,
+        |s| ioc_core::CostToGoBound::cost_to_go_bound(process, s, theta),
+        &search,
+    )
+    .ok()?;
+    path.actions.iter().map(|&a| u8::try_from(a).ok()).collect()
 }
 
 /// Mean edge draws and pen lifts per drawing: demonstrated (`engine = None`) or expected by
@@ -911,5 +922,47 @@ mod tests {
         ok["epochs"] = json!("ten");
         let err = check_json(&ok).expect_err("wrong type").to_string();
         assert!(err.contains("`epochs` is string"), "{err}");
+    }
+
+    #[test]
+    fn most_likely_stroke_order_matches_the_exact_planner() {
+        // A 'K'-like skeleton small enough for the exact planner.
+        let sk = Skeleton::new(
+            vec![
+                [0.2, 0.9],
+                [0.2, 0.5],
+                [0.2, 0.1],
+                [0.8, 0.9],
+                [0.8, 0.1],
+                [0.5, 0.5],
+            ],
+            vec![(0, 1), (1, 2), (1, 5), (5, 3), (5, 4)],
+        )
+        .expect("valid skeleton");
+        let p = CharProcess::new(sk);
+        for scale in [1.0, 3.0] {
+            let theta: Vec<f64> = (0..domains_char::NUM_FEATURES)
+                .map(|i| scale * (0.3 + 0.1 * (i % 7) as f64))
+                .collect();
+            let found = ioc_core::least_cost_path(
+                &p,
+                &theta,
+                |s| ioc_core::CostToGoBound::cost_to_go_bound(&p, s, &theta),
+                &ioc_core::PathSearch::default(),
+            )
+            .expect("found");
+            let planned = softvi::PlannerParams::default()
+                .validate()
+                .expect("valid")
+                .plan(&p, &theta, &softvi::NoLoss)
+                .expect("planned");
+            assert!(
+                (found.cost - planned.cost).abs() <= 1e-9 * found.cost,
+                "{} vs {}",
+                found.cost,
+                planned.cost
+            );
+            assert_eq!(found.actions.len(), planned.path.actions.len());
+        }
     }
 }
