@@ -156,7 +156,11 @@ impl WamProcess {
     /// Runs `f` on the memoised feature row of `s --action-->` (computing it first); `None`
     /// when `s` has no such action.
     fn with_row<R>(&self, s: u32, action: ActionId, f: impl FnOnce(&[f32]) -> R) -> Option<R> {
-        let key = (u64::from(s) << 32) | u64::from(action);
+        // The state in the low bits: the Fx hash's low bits (the table's bucket index) depend
+        // only on the key's low bits, so with the state on top every transition with the same
+        // action id fell into one probe chain (measured: a warm inference of 46,884
+        // expansions spent 83% of its 10 s in this lookup).
+        let key = (u64::from(action) << 32) | u64::from(s);
         {
             let memo = self.memo.lock().unwrap_or_else(PoisonError::into_inner);
             if let Some(&row) = memo.index.get(&key) {
