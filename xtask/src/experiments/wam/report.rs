@@ -212,6 +212,32 @@ fn pct_se(m: f64, se: f64, trials: usize) -> String {
     }
 }
 
+/// One predictor's three rates on test and random scenes, per task:
+/// `task test cf/ct/os, random cf/ct/os; ...` (percent).
+fn metrics_line(tasks: &[TaskResult], pick: fn(&TaskResult) -> (&Summary, &Summary)) -> String {
+    let triple = |r: &Rates| {
+        format!(
+            "{}/{}/{}",
+            pct(r.collision_free),
+            pct(r.completes_task),
+            pct(r.overall_success)
+        )
+    };
+    tasks
+        .iter()
+        .map(|t| {
+            let (test, random) = pick(t);
+            format!(
+                "{} test {}, random {}",
+                t.task.name(),
+                triple(&test.mean),
+                triple(&random.mean)
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// The thesis's Table 7.I cell (percent), if transcribed.
 fn thesis_cell(task: &str, set: &str, column: usize) -> String {
     thesis_numbers()
@@ -318,67 +344,26 @@ pub fn markdown(run: &RunInfo<'_>, tasks: &[TaskResult], figure: &Path) -> Strin
         } else {
             "–".into()
         };
+        let cell = |x: &Summary| pct_se(x.mean.overall_success, x.se.overall_success, plan.trials);
         let _ = writeln!(
             md,
             "| {} | {} | {} | {} | {} | {th} |",
             t.task.name(),
-            pct_se(
-                t.lqr_test.mean.overall_success,
-                t.lqr_test.se.overall_success,
-                plan.trials
-            ),
-            pct_se(
-                t.graph_test.mean.overall_success,
-                t.graph_test.se.overall_success,
-                plan.trials
-            ),
-            pct_se(
-                t.lqr_random.mean.overall_success,
-                t.lqr_random.se.overall_success,
-                plan.trials
-            ),
-            pct_se(
-                t.graph_random.mean.overall_success,
-                t.graph_random.se.overall_success,
-                plan.trials
-            ),
+            cell(&t.lqr_test),
+            cell(&t.graph_test),
+            cell(&t.lqr_random),
+            cell(&t.graph_random),
         );
     }
     let _ = writeln!(
         md,
         "\nGraph path only, all metrics (collision-free / completes / success, percent): {}\n",
-        tasks
-            .iter()
-            .map(|t| format!(
-                "{} test {}/{}/{}, random {}/{}/{}",
-                t.task.name(),
-                pct(t.graph_test.mean.collision_free),
-                pct(t.graph_test.mean.completes_task),
-                pct(t.graph_test.mean.overall_success),
-                pct(t.graph_random.mean.collision_free),
-                pct(t.graph_random.mean.completes_task),
-                pct(t.graph_random.mean.overall_success),
-            ))
-            .collect::<Vec<_>>()
-            .join("; ")
+        metrics_line(tasks, |t| (&t.graph_test, &t.graph_random))
     );
     let _ = writeln!(
         md,
         "Waypoint LQR's mean trajectory instead of samples (collision-free / completes / success, percent): {}\n",
-        tasks
-            .iter()
-            .map(|t| format!(
-                "{} test {}/{}/{}, random {}/{}/{}",
-                t.task.name(),
-                pct(t.mean_test.mean.collision_free),
-                pct(t.mean_test.mean.completes_task),
-                pct(t.mean_test.mean.overall_success),
-                pct(t.mean_random.mean.collision_free),
-                pct(t.mean_random.mean.completes_task),
-                pct(t.mean_random.mean.overall_success),
-            ))
-            .collect::<Vec<_>>()
-            .join("; ")
+        metrics_line(tasks, |t| (&t.mean_test, &t.mean_random))
     );
     let _ = writeln!(
         md,
