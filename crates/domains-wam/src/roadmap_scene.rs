@@ -419,26 +419,8 @@ impl SceneRoadmap {
     /// first.
     fn boxes_discrete(&self, a: &Config, b: &Config) -> bool {
         let arm = self.boxes.arm();
-        let n = (arm.motion_bound(a, b) / self.resolution).ceil();
-        if n <= 1.0 {
-            return true;
-        }
-        let n = n as u64;
-        let m = n.next_power_of_two();
-        let bits = m.trailing_zeros();
-        for i in 1..m {
-            let k = i.reverse_bits() >> (64 - bits);
-            if k == 0 || k >= n {
-                continue;
-            }
-            if self
-                .boxes
-                .pose_hits_objects(&arm.pose(&a.lerp(b, k as f64 / n as f64)))
-            {
-                return false;
-            }
-        }
-        true
+        crate::world::interior_fractions(arm.motion_bound(a, b), self.resolution)
+            .all(|u| !self.boxes.pose_hits_objects(&arm.pose(&a.lerp(b, u))))
     }
 }
 

@@ -265,23 +265,8 @@ impl CollisionWorld {
         if !(resolution.is_finite() && resolution > 0.0) {
             return false;
         }
-        let n = (self.arm.motion_bound(a, b) / resolution).ceil();
-        if n <= 1.0 {
-            return true;
-        }
-        let n = n as u64;
-        let m = n.next_power_of_two();
-        let bits = m.trailing_zeros();
-        for i in 1..m {
-            let k = i.reverse_bits() >> (64 - bits);
-            if k == 0 || k >= n {
-                continue;
-            }
-            if self.in_collision(&a.lerp(b, k as f64 / n as f64)) {
-                return false;
-            }
-        }
-        true
+        interior_fractions(self.arm.motion_bound(a, b), resolution)
+            .all(|u| !self.in_collision(&a.lerp(b, u)))
     }
 
     /// Certified continuous check of the straight joint-space segment from `a` to `b`: at
@@ -327,4 +312,19 @@ fn bounding_spheres(pose: &ArmPose) -> [(Vector3<f64>, f64); MAX_CAPSULES] {
         *o = c.bounding_sphere();
     }
     out
+}
+
+/// The interior fractions `k / n`, `k = 1..n-1`, of a segment along which a capsule point
+/// moves at most `bound` metres, `n = ceil(bound / resolution)` (so consecutive poses differ
+/// by at most `resolution`), in bit-reversed order of `k` (midpoint first: a blocked segment
+/// is found early). Empty for `n <= 1`. O(n), no allocation.
+pub(crate) fn interior_fractions(bound: f64, resolution: f64) -> impl Iterator<Item = f64> {
+    let n = (bound / resolution).ceil();
+    let n = if n > 1.0 { n as u64 } else { 1 };
+    let m = n.next_power_of_two();
+    let bits = m.trailing_zeros();
+    (1..m).filter_map(move |i| {
+        let k = i.reverse_bits() >> (64 - bits);
+        (k != 0 && k < n).then(|| k as f64 / n as f64)
+    })
 }

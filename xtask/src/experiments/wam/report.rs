@@ -35,31 +35,32 @@ pub struct Summary {
 impl Summary {
     fn of(per_trial: &[Rates]) -> Self {
         let n = per_trial.len().max(1) as f64;
-        let pick: [fn(&Rates) -> f64; 3] = [
-            |r| r.collision_free,
-            |r| r.completes_task,
-            |r| r.overall_success,
-        ];
-        let stats: Vec<(f64, f64)> = pick
-            .iter()
-            .map(|f| {
-                let m = per_trial.iter().map(f).sum::<f64>() / n;
-                let var = if per_trial.len() > 1 {
-                    per_trial.iter().map(|r| (f(r) - m).powi(2)).sum::<f64>() / (n - 1.0)
-                } else {
-                    0.0
-                };
-                (m, (var / n).sqrt())
-            })
-            .collect();
-        let rates = |k: usize| Rates {
-            collision_free: if k == 0 { stats[0].0 } else { stats[0].1 },
-            completes_task: if k == 0 { stats[1].0 } else { stats[1].1 },
-            overall_success: if k == 0 { stats[2].0 } else { stats[2].1 },
+        // Mean and standard error (sample s.d. / sqrt(n); 0 for a single trial) of one rate.
+        let stat = |f: fn(&Rates) -> f64| {
+            let m = per_trial.iter().map(f).sum::<f64>() / n;
+            let var = if per_trial.len() > 1 {
+                per_trial.iter().map(|r| (f(r) - m).powi(2)).sum::<f64>() / (n - 1.0)
+            } else {
+                0.0
+            };
+            (m, (var / n).sqrt())
         };
+        let (cf, ct, os) = (
+            stat(|r| r.collision_free),
+            stat(|r| r.completes_task),
+            stat(|r| r.overall_success),
+        );
         Self {
-            mean: rates(0),
-            se: rates(1),
+            mean: Rates {
+                collision_free: cf.0,
+                completes_task: ct.0,
+                overall_success: os.0,
+            },
+            se: Rates {
+                collision_free: cf.1,
+                completes_task: ct.1,
+                overall_success: os.1,
+            },
         }
     }
 }

@@ -82,6 +82,23 @@ pub struct SceneEval {
     pub drawn: Option<Drawn>,
 }
 
+impl SceneEval {
+    /// A scene before (or without) a prediction: every outcome fails; `failure` is set by
+    /// whoever knows why.
+    fn unpredicted(scene: &str, samples: usize) -> Self {
+        Self {
+            scene: scene.to_owned(),
+            graph: Outcome::FAILED,
+            lqr: vec![Outcome::FAILED; samples],
+            lqr_mean: Outcome::FAILED,
+            path_states: 0,
+            path_weight: 1.0,
+            failure: None,
+            drawn: None,
+        }
+    }
+}
+
 /// Trajectories kept for the figure.
 #[derive(Debug, Clone)]
 pub struct Drawn {
@@ -267,16 +284,7 @@ impl Predictor<'_> {
         keep: bool,
     ) -> SceneEval {
         let scene = process.graph().scene();
-        let mut out = SceneEval {
-            scene: scene.name.clone(),
-            graph: Outcome::FAILED,
-            lqr: vec![Outcome::FAILED; self.plan.lqr_samples],
-            lqr_mean: Outcome::FAILED,
-            path_states: 0,
-            path_weight: 1.0,
-            failure: None,
-            drawn: None,
-        };
+        let mut out = SceneEval::unpredicted(&scene.name, self.plan.lqr_samples);
         let evaluator = match TaskEvaluator::new(self.arm.clone(), scene, self.metrics) {
             Ok(e) => e,
             Err(e) => {
@@ -494,14 +502,8 @@ pub fn run(
                 false,
             ),
             Err(e) => SceneEval {
-                scene: scene.name.clone(),
-                graph: Outcome::FAILED,
-                lqr: vec![Outcome::FAILED; plan.lqr_samples],
-                lqr_mean: Outcome::FAILED,
-                path_states: 0,
-                path_weight: 1.0,
                 failure: Some(format!("joining the roadmap: {e}")),
-                drawn: None,
+                ..SceneEval::unpredicted(&scene.name, plan.lqr_samples)
             },
         })
         .collect();
