@@ -8,7 +8,8 @@ mod graph_common;
 use std::collections::HashSet;
 use std::sync::OnceLock;
 
-use domains_wam::ioc::features::{F_CONSTANT, F_GOAL_DISTANCE, F_LENGTH, SAMPLES_PER_EDGE};
+use domains_wam::ioc::features::{F_CONSTANT, F_GOAL_DISTANCE, F_LENGTH};
+use domains_wam::ioc::heuristic::DEFAULT_FLOOR_MARGIN;
 use domains_wam::ioc::{
     BoundCoefficients, FeatureKind, NUM_FEATURES, PathDistribution, WamProcess, feature_table,
     floor_for, most_likely_path, theta_lower_bounds, weighted_path,
@@ -26,24 +27,32 @@ use softstar::SoftStarParams;
 
 /// Small scene processes for the exact comparisons, built once per test binary and shared
 /// (features and lazy checks are independent of the weights, so their memos carry over
-/// between cases).
+/// between cases): fixtures 0-2 with the default one feature sample per transition, 3-5 the
+/// same scenes with four (interior samples, memoised per transition).
 fn processes() -> &'static [WamProcess] {
     static F: OnceLock<Vec<WamProcess>> = OnceLock::new();
     F.get_or_init(|| {
-        [
+        let fixtures = [
             (Task::ApproachRight, 31u64, 120usize),
             (Task::ApproachLeft, 32, 140),
             (Task::CanMoving, 33, 120),
-        ]
-        .into_iter()
-        .map(|(task, seed, nodes)| {
-            let s = scene(task, seed, 3);
-            let r = local_roadmap(&[&s], nodes, seed, 0.5);
-            WamProcess::new(scene_graph(&r, &s))
-        })
-        .collect()
+        ];
+        [1usize, 4]
+            .into_iter()
+            .flat_map(|samples| fixtures.into_iter().map(move |f| (samples, f)))
+            .map(|(samples, (task, seed, nodes))| {
+                let s = scene(task, seed, 3);
+                let r = local_roadmap(&[&s], nodes, seed, 0.5);
+                let g = scene_graph(&r, &s);
+                let floor = floor_for(g.max_out_degree(), DEFAULT_FLOOR_MARGIN);
+                WamProcess::with_samples(g, floor, samples).expect("samples in range")
+            })
+            .collect()
     })
 }
+
+/// Fixtures of [`processes`].
+const FIXTURES: usize = 6;
 
 fn process(i: usize) -> &'static WamProcess {
     &processes()[i]
@@ -66,7 +75,7 @@ fn random_theta(seed: u64, floor: f64, ln_k: f64, signed: bool) -> Vec<f64> {
         }
     }
     if signed {
-        let c = BoundCoefficients::new(&theta, 10.0).expect("finite");
+        let c = BoundCoefficients::new(&theta, 10.0, 4).expect("finite");
         if c.c0 <= ln_k + 0.2 {
             theta[F_CONSTANT] += ln_k + 0.2 - c.c0;
         }
@@ -91,8 +100,13 @@ fn feature_table_and_values_are_as_documented() {
         })
         .collect();
     assert_eq!(groups.len(), 12);
-    let p = process(0);
-    let m = SAMPLES_PER_EDGE as f64;
+    for p in [process(0), process(3)] {
+        check_feature_values(p, table);
+    }
+}
+
+fn check_feature_values(p: &WamProcess, table: &[domains_wam::ioc::FeatureInfo]) {
+    let m = p.featurizer().samples() as f64;
     let mut f = vec![0.0; NUM_FEATURES];
     let mut out = Vec::new();
     let mut checked = 0;
@@ -149,7 +163,16 @@ fn feature_table_and_values_are_as_documented() {
         }
     }
     assert!(checked > 100);
-    assert!(p.memoised_transitions() >= checked);
+    if m > 1.0 {
+        assert!(p.memoised_transitions() >= checked);
+    } else {
+        assert_eq!(
+            p.memoised_transitions(),
+            0,
+            "rows assembled from the states'"
+        );
+        assert!(p.memoised_states() > 10);
+    }
     // The cost is the dot product of the memoised features.
     let theta = random_theta(1, p.floor(), 16f64.ln(), false);
     let s = p.start();
@@ -176,11 +199,17 @@ fn check_admissible(i: usize, theta: &[f64], informative: bool) -> Result<(), Te
             tight = tight.min(h - bound);
         }
     }
-    // The bound is informative: at the start it recovers a good part of h_soft.
+    // The bound is informative: at the start it recovers a good part of h_soft (most of it
+    // with one sample per transition, where it is exact on every sample).
     let h0 = exact.h_soft_of(&p.start());
     let b0 = p.cost_to_go_bound(&p.start(), theta);
     if informative {
-        prop_assert!(b0 > 0.2 * h0, "h_hat(start) {b0} vs h_soft {h0}");
+        let share = if p.featurizer().samples() == 1 {
+            0.6
+        } else {
+            0.2
+        };
+        prop_assert!(b0 > share * h0, "h_hat(start) {b0} vs h_soft {h0}");
     }
     prop_assert!(tight >= -1e-9);
     Ok(())
@@ -191,7 +220,7 @@ proptest! {
 
     #[test]
     fn heuristic_is_admissible_against_exact_soft_values(
-        i in 0usize..3, seed in 0u64..1000, signed in any::<bool>()
+        i in 0..FIXTURES, seed in 0u64..1000, signed in any::<bool>()
     ) {
         let p = process(i);
         let ln_k = (p.graph().max_out_degree() as f64).ln();
@@ -200,7 +229,7 @@ proptest! {
     }
 
     #[test]
-    fn softstar_agrees_with_exact_inference(i in 0usize..3, seed in 0u64..1000) {
+    fn softstar_agrees_with_exact_inference(i in 0..FIXTURES, seed in 0u64..1000) {
         let p = process(i);
         let theta = random_theta(seed, p.floor(), 0.0, false);
         let exact = ExactEngine::sparse().solve(&p, &theta)
@@ -306,7 +335,7 @@ proptest! {
     /// The A* heuristic never exceeds the least cost to go (Bellman-Ford over the scene
     /// graph), and is informative at the start.
     #[test]
-    fn path_cost_bound_is_below_the_least_cost_to_go(i in 0usize..3, seed in 0u64..1000) {
+    fn path_cost_bound_is_below_the_least_cost_to_go(i in 0..FIXTURES, seed in 0u64..1000) {
         let p = process(i);
         let theta = random_theta(seed, p.floor(), 0.0, false);
         let n = p.graph().num_states();

@@ -2,10 +2,20 @@
 //! planner using the following features"; 95 in the thesis, [`NUM_FEATURES`] = 96 here).
 //!
 //! A transition `s -> t` is evaluated at its configurations: the poses at
-//! `lerp(s, t, j / m)` for `j = 1..=m`, `m` = [`SAMPLES_PER_EDGE`] (the destination is the
-//! last sample; the source is the previous transition's last sample, so along a path every
-//! configuration after the start counts once), plus the pose at `s` for the end-effector
-//! travel. Per sample: the arm's exact signed distance to each object (table, target,
+//! `lerp(s, t, j / m)` for `j = 1..=m`, `m` the featurizer's samples per transition
+//! ([`EdgeFeaturizer::samples`], default [`DEFAULT_SAMPLES_PER_EDGE`] = 1: the destination
+//! only; the destination is always the last sample and the source is the previous
+//! transition's last sample, so along a path every configuration after the start counts
+//! once), plus the pose at `s` for the end-effector travel.
+//!
+//! Why `m = 1` by default (measured, `docs/wam-domain.md`): the admissible heuristic knows each
+//! node's own sample exactly but can only bound the interior samples of an edge it has not
+//! evaluated by each histogram's cheapest bin, so with `m = 4` it missed about 100 of 169 nats
+//! of a held-out scene's soft cost and `SoftStar` expanded up to 67,000 states (7 s); with
+//! `m = 1` the bound is exact on every sample and the graph IOC predicts as well (the WAM
+//! experiment's success rates). Edges are still checked for collisions along their length.
+//! The destination sample of every transition into a node is the same, so it is computed once
+//! per node ([`crate::ioc::WamProcess`] memoises it). Per sample: the arm's exact signed distance to each object (table, target,
 //! obstacles), the smallest self-pair distance, the end-effector (flange) position relative to
 //! the target in the target's approach frame, and the flange orientation relative to the start
 //! configuration's.
@@ -29,11 +39,15 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::arm::ArmPose;
 use crate::config::{Config, DOF};
+use crate::error::{Error, Result};
 use crate::scene::Scene;
 use crate::world::CollisionWorld;
 
-/// Samples per transition (`m`).
-pub const SAMPLES_PER_EDGE: usize = 4;
+/// Samples per transition (`m`) of [`EdgeFeaturizer::new`]: the destination only.
+pub const DEFAULT_SAMPLES_PER_EDGE: usize = 1;
+/// The most samples per transition [`EdgeFeaturizer::with_samples`] accepts (counts and bins
+/// stay small integers, exact in `f32`).
+pub const MAX_SAMPLES_PER_EDGE: usize = 64;
 /// Number of features.
 pub const NUM_FEATURES: usize = 96;
 /// The length feature is the joint-space length over this (radians).
@@ -389,7 +403,26 @@ fn clamp01(x: f64) -> f64 {
     if x.is_nan() { 1.0 } else { x.clamp(0.0, 1.0) }
 }
 
-/// Per-scene constants of the features (the start and goal poses, the target frame).
+/// Features that combine over samples by their maximum (the rest add up).
+const MAX_FEATURES: [usize; 5] = [
+    F_OBSTACLE_PROX_MAX,
+    F_TABLE_PROX_MAX,
+    F_TARGET_PROX_MAX,
+    F_SELF_PROX_MAX,
+    F_TILT_MAX,
+];
+const IS_MAX: [bool; NUM_FEATURES] = {
+    let mut mask = [false; NUM_FEATURES];
+    let mut k = 0;
+    while k < MAX_FEATURES.len() {
+        mask[MAX_FEATURES[k]] = true;
+        k += 1;
+    }
+    mask
+};
+
+/// Per-scene constants of the features (the start and goal poses, the target frame) and the
+/// samples per transition.
 #[derive(Debug, Clone)]
 pub struct EdgeFeaturizer {
     world: CollisionWorld,
@@ -402,11 +435,13 @@ pub struct EdgeFeaturizer {
     goal_ee: Vector3<f64>,
     goal_rotation: Matrix3<f64>,
     diameter: f64,
+    samples: usize,
 }
 
 impl EdgeFeaturizer {
     /// The featurizer of `scene` in `world` (which must be the scene's collision world: table,
-    /// target, obstacles in that order).
+    /// target, obstacles in that order), with [`DEFAULT_SAMPLES_PER_EDGE`] samples per
+    /// transition.
     #[must_use]
     pub fn new(world: CollisionWorld, scene: &Scene) -> Self {
         let arm = world.arm();
@@ -431,7 +466,31 @@ impl EdgeFeaturizer {
             goal_rotation: goal.end_effector().rotation,
             diameter,
             world,
+            samples: DEFAULT_SAMPLES_PER_EDGE,
         }
+    }
+
+    /// The same featurizer with `samples` samples per transition (`1..=`
+    /// [`MAX_SAMPLES_PER_EDGE`]; [`Error::InvalidParameter`] otherwise). More samples see
+    /// along each edge but loosen the heuristic (see the module docs).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for `samples` out of range.
+    pub fn with_samples(mut self, samples: usize) -> Result<Self> {
+        if !(1..=MAX_SAMPLES_PER_EDGE).contains(&samples) {
+            return Err(Error::InvalidParameter {
+                name: "samples_per_edge",
+                reason: format!("{samples} is not in 1..={MAX_SAMPLES_PER_EDGE}"),
+            });
+        }
+        self.samples = samples;
+        Ok(self)
+    }
+
+    /// Samples per transition (`m`).
+    #[must_use]
+    pub fn samples(&self) -> usize {
+        self.samples
     }
 
     /// The limit box's diagonal (radians), the scale of the goal distance feature.
@@ -440,54 +499,82 @@ impl EdgeFeaturizer {
         self.diameter
     }
 
+    /// The end-effector (flange) position at `q`, for [`EdgeFeaturizer::edge_terms`].
+    #[must_use]
+    pub fn ee_position(&self, q: &Config) -> Vector3<f64> {
+        self.world.arm().frames(q).end_effector().origin
+    }
+
     /// Writes the features of the transition `from -> to` into `out` (length
     /// [`NUM_FEATURES`]; `to_goal` marks a transition into the goal state). All values finite
-    /// and non-negative. O(m (capsules x objects + self pairs)), no allocation beyond a small
-    /// distance buffer.
+    /// and non-negative. The sum of [`EdgeFeaturizer::destination_contributions`] of `to` and
+    /// [`EdgeFeaturizer::edge_terms`], combined by [`combine_destination`]. O(m (capsules x
+    /// objects + self pairs)), no allocation beyond a small distance buffer.
     pub fn features(&self, from: &Config, to: &Config, to_goal: bool, out: &mut [f64]) {
+        let mut dest = [0.0f64; NUM_FEATURES];
+        let ee_to = self.destination_contributions(to, to_goal, &mut dest);
+        self.edge_terms(from, to, &self.ee_position(from), &ee_to, out);
+        combine_destination(out, dest.iter().copied());
+    }
+
+    /// The terms of the transition `from -> to` that are not its destination's: its `m - 1`
+    /// interior samples, the constant, the length and the end-effector travel (`ee_from`,
+    /// `ee_to` the end-effector positions at the ends, [`EdgeFeaturizer::ee_position`]).
+    /// Overwrites `out`. With one sample per transition this needs no pose at all.
+    pub fn edge_terms(
+        &self,
+        from: &Config,
+        to: &Config,
+        ee_from: &Vector3<f64>,
+        ee_to: &Vector3<f64>,
+        out: &mut [f64],
+    ) {
         let out = &mut out[..NUM_FEATURES];
         out.fill(0.0);
         let arm = self.world.arm();
         let mut buf = DistanceBuffer::new(self.world.objects().len());
-        let m = SAMPLES_PER_EDGE as f64;
-        let mut prev_ee = arm.frames(from).end_effector().origin;
+        let m = self.samples as f64;
+        let mut prev_ee = *ee_from;
         let mut travel = 0.0;
-        let mut last: Option<ArmPose> = None;
-        for j in 1..=SAMPLES_PER_EDGE {
+        for j in 1..self.samples {
             let pose = arm.pose(&from.lerp(to, j as f64 / m));
             let ee = pose.ee_position();
             travel += (ee - prev_ee).norm();
             prev_ee = ee;
             self.add_sample(&pose, buf.get(), out);
-            last = Some(pose);
         }
+        travel += (ee_to - prev_ee).norm();
         out[F_CONSTANT] = 1.0;
         out[F_LENGTH] = from.distance(to) / LENGTH_SCALE;
         out[F_EE_TRAVEL] = clamp01(travel / TRAVEL_SCALE);
-        if let Some(pose) = last {
-            self.add_destination(&pose, to, to_goal, out);
-        }
     }
 
     /// The contribution of a transition's last sample — its destination `q` — to its
-    /// features: every feature of a transition into `q` is at least this (maxima are at least
-    /// the destination's value, sums and counts at least its term, destination features are
-    /// exactly it; the constant, length and travel are left at 0). `is_goal` marks the goal
-    /// state. Used by the heuristic; same arithmetic as [`EdgeFeaturizer::features`], so
-    /// histogram bins agree exactly.
-    pub fn destination_contributions(&self, q: &Config, is_goal: bool, out: &mut [f64]) {
+    /// features: the same for every transition into `q` (maxima take at least this value,
+    /// sums and counts add this term, destination features are exactly it; the constant,
+    /// length and travel are 0). `is_goal` marks the goal state. A transition's features are
+    /// these combined with [`EdgeFeaturizer::edge_terms`] ([`combine_destination`]); the
+    /// heuristic bounds every transition into `q` by them.
+    /// Returns the end-effector position at `q` (as [`EdgeFeaturizer::ee_position`]).
+    pub fn destination_contributions(
+        &self,
+        q: &Config,
+        is_goal: bool,
+        out: &mut [f64],
+    ) -> Vector3<f64> {
         let out = &mut out[..NUM_FEATURES];
         out.fill(0.0);
         let pose = self.world.arm().pose(q);
         let mut buf = DistanceBuffer::new(self.world.objects().len());
         self.add_sample(&pose, buf.get(), out);
         self.add_destination(&pose, q, is_goal, out);
+        pose.ee_position()
     }
 
     /// Adds one sample's terms: maxima, means (divided by `m`), histogram bins and counts.
     fn add_sample(&self, pose: &ArmPose, dist: &mut [f64], out: &mut [f64]) {
         let arm = self.world.arm();
-        let m = SAMPLES_PER_EDGE as f64;
+        let m = self.samples as f64;
         // The buffer holds exactly the objects: cannot fail.
         let _ = self.world.object_distances(pose, dist);
         let table = dist[0];
@@ -565,6 +652,19 @@ impl EdgeFeaturizer {
         out[F_START_EE_DIST] = clamp01((ee - self.start_ee).norm() / EE_SCALE);
         out[F_GOAL_DISTANCE] = clamp01(to.distance(&self.goal) / self.diameter);
         out[F_REACHES_GOAL] = if to_goal { 1.0 } else { 0.0 };
+    }
+}
+
+/// Adds a destination's contributions (from [`EdgeFeaturizer::destination_contributions`],
+/// in index order) to a transition's [`EdgeFeaturizer::edge_terms`]: maxima by their maximum,
+/// the rest by addition.
+pub fn combine_destination(out: &mut [f64], dest: impl IntoIterator<Item = f64>) {
+    for ((o, d), &is_max) in out.iter_mut().zip(dest).zip(&IS_MAX) {
+        if is_max {
+            *o = o.max(d);
+        } else {
+            *o += d;
+        }
     }
 }
 

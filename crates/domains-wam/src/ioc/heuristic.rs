@@ -25,12 +25,10 @@
 //! Consider the *unblocked* graph of a scene: every roadmap edge (whether or not the scene's
 //! boxes block it) plus the scene's start and goal links. Its paths include every path of the
 //! scene graph, so bounds over it are bounds over the scene's paths, and they need no
-//! collision check and no feature. Per scene (and independent of `theta`) we compute, from the
-//! goal backwards over the reversed edges:
+//! collision check and no edge feature. Per scene (and independent of `theta`) we compute,
+//! from the goal backwards over the reversed edges:
 //!
 //! - `H(v)`: the fewest transitions from `v` to the goal (breadth-first search);
-//! - `D(v)`: the least joint-space length of a path from `v` to the goal (Dijkstra);
-//! - `G(v)`: the least sum of `f_goal` over the destinations of a path from `v` (Dijkstra);
 //! - `W(v)`: the total weight `sum_paths e^{-c_f n(path)}` of the paths from `v` with a fixed
 //!   per-transition cost `c_f` (the *floor*, `> ln K`, `K` bounding every out-degree): the
 //!   solution of `W = e^{-c_f} (A W + b)` (`A` the adjacency, `b` the goal links), by
@@ -39,33 +37,36 @@
 //!   map is monotone and the start is above its fixed point, so every sweep's values stay
 //!   upper bounds: any number of sweeps is sound.
 //!
-//! Every path `p` from `v` has `n(p) >= H(v)` transitions, length `>= D(v)` and goal distance
-//! sum `>= G(v)`, so when `c0 >= c_f`
-//!
-//! ```text
-//! sum_p e^{-cost(p)} <= e^{-c1 D(v) - g G(v)} sum_p e^{-c0 n(p)}
-//!                     <= e^{-c1 D(v) - g G(v) - (c0 - c_f) H(v)} W(v),
-//! h_hat(v) = c1 D(v) + g G(v) + (c0 - c_f) H(v) - ln W(v).
-//! ```
-//!
 //! # Destination terms
 //!
 //! A transition's last sample is its destination `t` (`lerp(s, t, 1) = t` exactly), so every
-//! transition into `t` also costs `phi_theta(t)` beyond `c0`: `max(theta_i, 0)` times `t`'s
-//! own contribution for each non-histogram feature
-//! ([`EdgeFeaturizer::destination_contributions`]) and `theta_{bin of t} - min_b theta_b` per
-//! histogram. Per weight vector one more Dijkstra gives `D_theta(v) = min over paths of sum
-//! (c1 len + phi_theta(dest))` (at least `c1 D + g G`), and `D_theta` replaces `c1 D + g G`
-//! in the bounds below and above ([`SceneBounds::theta_distances`]).
+//! transition into `t` costs at least `c0 + c1 len + phi_theta(t)`: `phi_theta(t)` is
+//! `max(theta_i, 0)` times `t`'s own contribution for each non-histogram feature
+//! ([`EdgeFeaturizer::destination_contributions`]; it includes `g f_goal(t)`) plus
+//! `theta_{bin of t} - min_b theta_b` per histogram (the other `m - 1` samples are in `c0`;
+//! with the default `m = 1` there are none and the bound is exact on every sample). Per weight
+//! vector one Dijkstra gives `D_theta(v) = min over paths of sum (c1 len + phi_theta(dest))`
+//! ([`SceneBounds::theta_distances`]).
+//!
+//! Every path `p` from `v` has `n(p) >= H(v)` transitions and costs at least `c0 n(p) +
+//! D_theta(v)`, so when `c0 >= c_f`
+//!
+//! ```text
+//! sum_p e^{-cost(p)} <= e^{-D_theta(v)} sum_p e^{-c0 n(p)}
+//!                     <= e^{-D_theta(v) - (c0 - c_f) H(v)} W(v),
+//! h_hat(v) = D_theta(v) + (c0 - c_f) H(v) - ln W(v).
+//! ```
 //!
 //! For `ln K < c0 < c_f` the counting bound `sum_p e^{-c0 n(p)} <= rho0^H / (1 - rho0)`,
-//! `rho0 = K e^{-c0}`, gives `h_hat = c1 D + g G + H (c0 - ln K) + ln(1 - rho0)` instead (also
+//! `rho0 = K e^{-c0}`, gives `h_hat = D_theta + H (c0 - ln K) + ln(1 - rho0)` instead (also
 //! used, through a maximum, when `c0 >= c_f`). For `c0 <= ln K` no bound of this form holds
 //! (`Z` may even diverge) and the heuristic is `-inf`, always admissible but useless to
 //! `SoftStar`. [`theta_lower_bounds`] gives the learner's box that keeps the weights where the
 //! `W` bound holds: every weight `>= 0` and the constant `>= c_f`, so `c0 >= theta_constant >=
 //! c_f`. States with no path to the goal even in the unblocked graph get `+inf` (their exact
-//! value).
+//! value). (Earlier versions also kept the `theta`-independent least length `D` and goal
+//! distance sum `G`; `D_theta >= c1 D + g G` always, so they were dropped: two Dijkstra
+//! searches, about 0.3 s per scene at 210,000 nodes.)
 //!
 //! `h_hat` may be negative near the goal (`-ln W` counts the many paths); it is `0` at the
 //! goal. The memoised features are stored as `f32`, so `c1`, `g` and the destination terms are
@@ -79,7 +80,7 @@ use std::time::Instant;
 use super::features::{
     EdgeFeaturizer, F_CONSTANT, F_EE_TRAVEL, F_GOAL_DISTANCE, F_LENGTH, FeatureKind, LENGTH_SCALE,
 };
-use super::features::{NUM_FEATURES, SAMPLES_PER_EDGE, feature_table};
+use super::features::{NUM_FEATURES, feature_table};
 use crate::roadmap_scene::SceneRoadmap;
 
 /// Relative shrink of the distance coefficients (see the module docs).
@@ -89,8 +90,10 @@ const MAX_GROUPS: usize = 32;
 /// Default margin of the floor above `ln K` (nats).
 pub const DEFAULT_FLOOR_MARGIN: f64 = 0.5;
 /// Default Gauss–Seidel sweeps for `W` (they stop earlier once the largest relative change
-/// falls below `1e-6`).
-pub const DEFAULT_MASS_SWEEPS: usize = 60;
+/// falls below `1e-6`). Measured on 19 held-out scenes at 210,000 nodes: 20 sweeps lose at
+/// most 1.2 nats of `h_hat(start)` against 40 (about 6% more expansions) and save 0.25 s of
+/// the per-scene tables; 10 sweeps lose up to 19 nats (four times the expansions).
+pub const DEFAULT_MASS_SWEEPS: usize = 20;
 
 /// The per-`theta` coefficients of the per-transition lower bound.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,14 +108,15 @@ pub struct BoundCoefficients {
 
 impl BoundCoefficients {
     /// The coefficients for `theta` (length [`NUM_FEATURES`]) with `max_edge_length` bounding
-    /// every transition's length; `None` when `theta` has the wrong length or a non-finite
-    /// entry. O(features), no allocation.
+    /// every transition's length and `samples` feature samples per transition
+    /// ([`EdgeFeaturizer::samples`]); `None` when `theta` has the wrong length or a
+    /// non-finite entry. O(features), no allocation.
     #[must_use]
-    pub fn new(theta: &[f64], max_edge_length: f64) -> Option<Self> {
+    pub fn new(theta: &[f64], max_edge_length: f64, samples: usize) -> Option<Self> {
         if theta.len() != NUM_FEATURES || theta.iter().any(|t| !t.is_finite()) {
             return None;
         }
-        let m = SAMPLES_PER_EDGE as f64;
+        let m = samples as f64;
         let mut c0 = 0.0;
         let mut c1 = 0.0;
         let mut g = 0.0;
@@ -174,13 +178,12 @@ pub const DISTANCE_FEATURES: [usize; 2] = [F_LENGTH, F_GOAL_DISTANCE];
 #[derive(Debug, Clone)]
 pub struct SceneBounds {
     hops: Vec<u32>,
-    length: Vec<f64>,
-    goal_sum: Vec<f64>,
     terms: NodeTerms,
     log_mass: Option<Vec<f64>>,
     floor: f64,
     ln_k: f64,
     max_edge_length: f64,
+    samples: usize,
     sweeps: usize,
     seconds: f64,
 }
@@ -205,11 +208,10 @@ impl Ord for HeapItem {
 }
 
 impl SceneBounds {
-    /// Computes `H`, `D`, `G`, the destination terms of every state (one pose per node,
-    /// rayon-parallel) and (when `floor > ln K`) `W` for `graph` with `featurizer`'s
-    /// features, at most `sweeps` Gauss–Seidel sweeps for `W`. O(E log V) for the two
-    /// Dijkstra searches plus O(sweeps E), E = roadmap edges, plus one feature pose per node;
-    /// no collision check.
+    /// Computes `H`, the destination terms of every state (one pose per node, rayon-parallel)
+    /// and (when `floor > ln K`) `W` for `graph` with `featurizer`'s features, at most `sweeps`
+    /// Gauss–Seidel sweeps for `W`. O(V + E) for the breadth-first search plus O(sweeps E),
+    /// E = roadmap edges, plus one feature pose per node; no collision check.
     #[must_use]
     pub fn new(
         graph: &SceneRoadmap,
@@ -218,47 +220,29 @@ impl SceneBounds {
         sweeps: usize,
     ) -> Self {
         let started = Instant::now();
-        let diameter = featurizer.diameter();
         let terms = NodeTerms::new(graph, featurizer);
         let n = graph.roadmap().len();
         let start = n;
-        let goal_q = graph.scene().goal;
-        let config = |s: usize| state_config(graph, s);
         let (mut hops, order) = hop_order(graph);
-        let mut length = reverse_dijkstra(graph, &|v, u| config(v).distance(config(u)));
-        let f_goal: Vec<f64> = (0..n)
-            .map(|v| (config(v).distance(&goal_q) / diameter).clamp(0.0, 1.0))
-            .collect();
-        let mut goal_sum = reverse_dijkstra(graph, &|_, u| if u < n { f_goal[u] } else { 0.0 });
         let ln_k = (graph.max_out_degree().max(1) as f64).ln();
-
         // The start: one transition to each of its links.
-        let links = graph.start_links();
-        hops[start] = links
+        hops[start] = graph
+            .start_links()
             .iter()
             .map(|&l| hops[l as usize].saturating_add(1))
             .min()
             .unwrap_or(u32::MAX);
-        length[start] = links
-            .iter()
-            .map(|&l| config(start).distance(config(l as usize)) + length[l as usize])
-            .fold(f64::INFINITY, f64::min);
-        goal_sum[start] = links
-            .iter()
-            .map(|&l| f_goal[l as usize] + goal_sum[l as usize])
-            .fold(f64::INFINITY, f64::min);
         let mut used = 0;
         let log_mass =
             (floor > ln_k).then(|| path_mass(graph, &hops, &order, floor, sweeps, &mut used));
         Self {
             hops,
-            length,
-            goal_sum,
             terms,
             log_mass,
             floor,
             ln_k,
             max_edge_length: graph.max_edge_length(),
+            samples: featurizer.samples(),
             sweeps: used,
             seconds: started.elapsed().as_secs_f64(),
         }
@@ -288,27 +272,17 @@ impl SceneBounds {
         self.hops.get(s as usize).copied().unwrap_or(u32::MAX)
     }
 
-    /// `D(s)`, the least joint-space length to the goal in the unblocked graph.
-    #[must_use]
-    pub fn length(&self, s: u32) -> f64 {
-        self.length
-            .get(s as usize)
-            .copied()
-            .unwrap_or(f64::INFINITY)
-    }
-
     /// The coefficients of `theta` on this scene.
     #[must_use]
     pub fn coefficients(&self, theta: &[f64]) -> Option<BoundCoefficients> {
-        BoundCoefficients::new(theta, self.max_edge_length)
+        BoundCoefficients::new(theta, self.max_edge_length, self.samples)
     }
 
-    /// `h_hat(s)` for coefficients `c` (see the module docs), with `theta_distances` (from
-    /// [`SceneBounds::theta_distances`] for the same weights) or without (then the
-    /// separate length and goal-distance minima): `0` at the goal, `+inf` where no path
-    /// exists, `-inf` when `c.c0 <= ln K`. O(1).
+    /// `h_hat(s)` for coefficients `c` (see the module docs) with `theta_distances` from
+    /// [`SceneBounds::theta_distances`] for the same weights: `0` at the goal, `+inf` where no
+    /// path exists, `-inf` when `c.c0 <= ln K`. O(1).
     #[must_use]
-    pub fn bound(&self, s: u32, c: &BoundCoefficients, theta_distances: Option<&[f64]>) -> f64 {
+    pub fn bound(&self, s: u32, c: &BoundCoefficients, theta_distances: &[f64]) -> f64 {
         let i = s as usize;
         let Some(&h) = self.hops.get(i) else {
             return f64::NEG_INFINITY;
@@ -323,8 +297,7 @@ impl SceneBounds {
             return f64::NEG_INFINITY;
         }
         let h = f64::from(h);
-        let separate = c.c1 * self.length[i] + c.g * self.goal_sum[i];
-        let base = theta_distances.map_or(separate, |d| d[i].max(separate));
+        let base = theta_distances[i];
         let gap = c.c0 - self.ln_k;
         // ln(1 - rho0), rho0 = e^{-gap}, without cancellation.
         let counting = base + h * gap + (-(-gap).exp()).ln_1p();
@@ -335,19 +308,14 @@ impl SceneBounds {
     }
 
     /// A lower bound on the least *cost* of a path from `s` to the goal (not the soft value):
-    /// `c0 H(s) + max(D_theta(s), c1 D(s) + g G(s))` for `c0 >= 0` — every transition costs at
+    /// `c0 H(s) + D_theta(s)` for `c0 >= 0` — every transition costs at
     /// least `c0` plus its length and destination terms, and a path has at least `H(s)`
     /// transitions — else the terms without `c0`, floored at 0 (costs are non-negative where a
     /// least-cost path is asked for). It omits the soft bound's path-counting terms (`ln K` per
     /// hop and `-ln W`), so for A* it is tighter than [`SceneBounds::bound`] by about `ln K` per
     /// remaining transition. `0` at the goal, `+inf` where no path exists even unblocked. O(1).
     #[must_use]
-    pub fn path_cost_bound(
-        &self,
-        s: u32,
-        c: &BoundCoefficients,
-        theta_distances: Option<&[f64]>,
-    ) -> f64 {
+    pub fn path_cost_bound(&self, s: u32, c: &BoundCoefficients, theta_distances: &[f64]) -> f64 {
         let i = s as usize;
         let Some(&h) = self.hops.get(i) else {
             return 0.0;
@@ -358,9 +326,7 @@ impl SceneBounds {
         if h == u32::MAX {
             return f64::INFINITY;
         }
-        let separate = c.c1 * self.length[i] + c.g * self.goal_sum[i];
-        let base = theta_distances.map_or(separate, |d| d[i].max(separate));
-        (c.c0.max(0.0) * f64::from(h) + base).max(0.0)
+        (c.c0.max(0.0) * f64::from(h) + theta_distances[i]).max(0.0)
     }
 
     /// The least weight `D_theta(s)` of a path from each state to the goal in the unblocked
@@ -443,7 +409,7 @@ impl NodeTerms {
                 }
                 let mut f = [0.0f64; NUM_FEATURES];
                 let q = state_config(graph, s);
-                featurizer.destination_contributions(q, s == start + 1, &mut f);
+                let _ = featurizer.destination_contributions(q, s == start + 1, &mut f);
                 for (v, &i) in vals.iter_mut().zip(&scalars) {
                     *v = (f[i] * (1.0 - ROUNDING_SLACK)) as f32;
                 }

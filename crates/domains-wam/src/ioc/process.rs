@@ -5,18 +5,42 @@ use std::sync::{Arc, Mutex, OnceLock, PoisonError, RwLock};
 
 use ioc_core::hash::FxBuild;
 use ioc_core::{ActionId, CostToGoBound, StateSpace, Successors, Transition, TransitionFeatures};
+use nalgebra::Vector3;
 
-use super::features::{EdgeFeaturizer, NUM_FEATURES};
+use super::features::{EdgeFeaturizer, NUM_FEATURES, combine_destination};
 use super::heuristic::{
     BoundCoefficients, DEFAULT_FLOOR_MARGIN, DEFAULT_MASS_SWEEPS, SceneBounds, floor_for,
 };
 use crate::roadmap_scene::SceneRoadmap;
 
-/// Memoised transition features: `(state, action)` to a row of `f32`s.
+/// Memoised features, as `f32`. Per state (dense index, [`NO_ROW`] until computed): its
+/// destination contributions ([`EdgeFeaturizer::destination_contributions`]) and end-effector
+/// position, shared by every transition into (and, for the position, out of) it. Per
+/// transition, only with more than one sample per edge (whose interior samples cost poses):
+/// the full row, keyed `(action, state)`.
 #[derive(Debug, Default)]
 struct Memo {
-    index: HashMap<u64, u32, FxBuild>,
-    rows: Vec<f32>,
+    node_index: Vec<u32>,
+    node_rows: Vec<f32>,
+    node_ee: Vec<Vector3<f64>>,
+    edge_index: HashMap<u64, u32, FxBuild>,
+    edge_rows: Vec<f32>,
+}
+
+/// A state without a memoised row.
+const NO_ROW: u32 = u32::MAX;
+
+impl Memo {
+    fn node(&self, s: u32) -> Option<usize> {
+        match self.node_index.get(s as usize) {
+            Some(&r) if r != NO_ROW => Some(r as usize),
+            _ => None,
+        }
+    }
+
+    fn node_row(&self, r: usize) -> &[f32] {
+        &self.node_rows[r * NUM_FEATURES..(r + 1) * NUM_FEATURES]
+    }
 }
 
 /// Weights and their `D_theta` table.
@@ -55,10 +79,30 @@ impl WamProcess {
     #[must_use]
     pub fn with_floor(graph: SceneRoadmap, floor: f64) -> Self {
         let featurizer = EdgeFeaturizer::new(graph.world().clone(), graph.scene());
+        Self::with_featurizer(graph, featurizer, floor)
+    }
+
+    /// The process with the heuristic's floor `floor` and `samples` feature samples per
+    /// transition ([`EdgeFeaturizer::with_samples`]; the default is one, see
+    /// [`super::features`] for why).
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidParameter`] for `samples` out of range.
+    pub fn with_samples(graph: SceneRoadmap, floor: f64, samples: usize) -> crate::Result<Self> {
+        let featurizer =
+            EdgeFeaturizer::new(graph.world().clone(), graph.scene()).with_samples(samples)?;
+        Ok(Self::with_featurizer(graph, featurizer, floor))
+    }
+
+    fn with_featurizer(graph: SceneRoadmap, featurizer: EdgeFeaturizer, floor: f64) -> Self {
+        let memo = Memo {
+            node_index: vec![NO_ROW; graph.num_states()],
+            ..Memo::default()
+        };
         Self {
             graph,
             featurizer,
-            memo: Mutex::new(Memo::default()),
+            memo: Mutex::new(memo),
             floor,
             bounds: OnceLock::new(),
             theta_table: RwLock::new(None),
@@ -95,14 +139,21 @@ impl WamProcess {
         &self.featurizer
     }
 
-    /// Transitions whose features have been computed so far.
+    /// States whose destination contributions have been computed so far.
+    #[must_use]
+    pub fn memoised_states(&self) -> usize {
+        self.lock().node_ee.len()
+    }
+
+    /// Transitions whose full feature rows are memoised (0 with one sample per transition,
+    /// whose rows are assembled from the states' on every call).
     #[must_use]
     pub fn memoised_transitions(&self) -> usize {
-        self.memo
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .index
-            .len()
+        self.lock().edge_index.len()
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Memo> {
+        self.memo.lock().unwrap_or_else(PoisonError::into_inner)
     }
 
     /// The heuristic's per-weights distance table `D_theta`
@@ -143,48 +194,95 @@ impl WamProcess {
             return 0.0;
         };
         let d = self.theta_distances(theta, &c);
-        self.scene_bounds().path_cost_bound(s, &c, Some(&d))
+        self.scene_bounds().path_cost_bound(s, &c, &d)
     }
 
     /// The per-transition lower bound's coefficients for `theta` on this scene (`None` for a
     /// `theta` of the wrong length or with a non-finite entry).
     #[must_use]
     pub fn bound_coefficients(&self, theta: &[f64]) -> Option<BoundCoefficients> {
-        BoundCoefficients::new(theta, self.graph.max_edge_length())
+        BoundCoefficients::new(
+            theta,
+            self.graph.max_edge_length(),
+            self.featurizer.samples(),
+        )
     }
 
-    /// Runs `f` on the memoised feature row of `s --action-->` (computing it first); `None`
-    /// when `s` has no such action.
-    fn with_row<R>(&self, s: u32, action: ActionId, f: impl FnOnce(&[f32]) -> R) -> Option<R> {
+    /// The destination contributions (as `f64`, into `row`) and end-effector position of
+    /// state `s`, computed on first use; `None` for a state that does not exist.
+    fn node_terms(&self, s: u32, row: Option<&mut [f64; NUM_FEATURES]>) -> Option<Vector3<f64>> {
+        let copy = |memo: &Memo, r: usize, row: Option<&mut [f64; NUM_FEATURES]>| {
+            if let Some(row) = row {
+                for (o, &x) in row.iter_mut().zip(memo.node_row(r)) {
+                    *o = f64::from(x);
+                }
+            }
+            memo.node_ee[r]
+        };
+        {
+            let memo = self.lock();
+            if let Some(r) = memo.node(s) {
+                return Some(copy(&memo, r, row));
+            }
+        }
+        let q = self.graph.config(s)?;
+        let mut buf = [0.0f64; NUM_FEATURES];
+        let ee = self
+            .featurizer
+            .destination_contributions(q, self.graph.is_goal(&s), &mut buf);
+        let mut memo = self.lock();
+        // Another thread may have stored the same state meanwhile: keep the first.
+        let r = if let Some(r) = memo.node(s) {
+            r
+        } else {
+            let r = memo.node_ee.len();
+            memo.node_rows.extend(buf.iter().map(|&x| x as f32));
+            memo.node_ee.push(ee);
+            memo.node_index[s as usize] = r as u32;
+            r
+        };
+        Some(copy(&memo, r, row))
+    }
+
+    /// Runs `f` on the feature row of `s --action-->`: the destination's memoised
+    /// contributions combined with the edge's terms (memoised as a full row when the edge has
+    /// interior samples); `None` when `s` has no such action.
+    fn with_row<R>(&self, s: u32, action: ActionId, f: impl FnOnce(&[f64]) -> R) -> Option<R> {
+        let mut row = [0.0f64; NUM_FEATURES];
+        let interior = self.featurizer.samples() > 1;
         // The state in the low bits: the Fx hash's low bits (the table's bucket index) depend
         // only on the key's low bits, so with the state on top every transition with the same
         // action id fell into one probe chain (measured: a warm inference of 46,884
         // expansions spent 83% of its 10 s in this lookup).
         let key = (u64::from(action) << 32) | u64::from(s);
-        {
-            let memo = self.memo.lock().unwrap_or_else(PoisonError::into_inner);
-            if let Some(&row) = memo.index.get(&key) {
-                let start = row as usize * NUM_FEATURES;
-                return Some(f(&memo.rows[start..start + NUM_FEATURES]));
+        if interior {
+            let memo = self.lock();
+            if let Some(&r) = memo.edge_index.get(&key) {
+                let r = r as usize * NUM_FEATURES;
+                for (o, &x) in row.iter_mut().zip(&memo.edge_rows[r..r + NUM_FEATURES]) {
+                    *o = f64::from(x);
+                }
+                drop(memo);
+                return Some(f(&row));
             }
         }
         let t = self.graph.target(s, action)?;
         let (from, to) = (self.graph.config(s)?, self.graph.config(t)?);
-        let mut buf = [0.0f64; NUM_FEATURES];
+        let mut dest = [0.0f64; NUM_FEATURES];
+        let ee_to = self.node_terms(t, Some(&mut dest))?;
+        let ee_from = self.node_terms(s, None)?;
         self.featurizer
-            .features(from, to, t == self.graph.goal_state(), &mut buf);
-        let mut memo = self.memo.lock().unwrap_or_else(PoisonError::into_inner);
-        // Another thread may have stored the same row meanwhile: keep the first.
-        let row = if let Some(&row) = memo.index.get(&key) {
-            row
-        } else {
-            let row = (memo.rows.len() / NUM_FEATURES) as u32;
-            memo.rows.extend(buf.iter().map(|&x| x as f32));
-            memo.index.insert(key, row);
-            row
-        };
-        let start = row as usize * NUM_FEATURES;
-        Some(f(&memo.rows[start..start + NUM_FEATURES]))
+            .edge_terms(from, to, &ee_from, &ee_to, &mut row);
+        combine_destination(&mut row, dest);
+        if interior {
+            let mut memo = self.lock();
+            if !memo.edge_index.contains_key(&key) {
+                let r = (memo.edge_rows.len() / NUM_FEATURES) as u32;
+                memo.edge_rows.extend(row.iter().map(|&x| x as f32));
+                memo.edge_index.insert(key, r);
+            }
+        }
+        Some(f(&row))
     }
 }
 
@@ -214,11 +312,7 @@ impl TransitionFeatures for WamProcess {
     /// The memoised features of `s --action-->` (all zeros for an action that does not
     /// exist).
     fn features(&self, s: &u32, action: ActionId, out: &mut [f64]) {
-        let done = self.with_row(*s, action, |row| {
-            for (o, &x) in out.iter_mut().zip(row) {
-                *o = f64::from(x);
-            }
-        });
+        let done = self.with_row(*s, action, |row| out[..NUM_FEATURES].copy_from_slice(row));
         if done.is_none() {
             out[..NUM_FEATURES].fill(0.0);
         }
@@ -226,7 +320,7 @@ impl TransitionFeatures for WamProcess {
 
     fn cost(&self, s: &u32, action: ActionId, theta: &[f64]) -> f64 {
         self.with_row(*s, action, |row| {
-            row.iter().zip(theta).map(|(&x, &t)| f64::from(x) * t).sum()
+            row.iter().zip(theta).map(|(&x, &t)| x * t).sum()
         })
         .unwrap_or(0.0)
     }
@@ -243,6 +337,6 @@ impl CostToGoBound for WamProcess {
             return f64::NEG_INFINITY;
         };
         let d = self.theta_distances(theta, &c);
-        self.scene_bounds().bound(*s, &c, Some(&d))
+        self.scene_bounds().bound(*s, &c, &d)
     }
 }
