@@ -64,8 +64,48 @@ impl Hasher for FxHasher {
     fn write_usize(&mut self, i: usize) {
         self.add(i as u64);
     }
+    /// The state through `MurmurHash3`'s 64-bit finaliser (xor-shift, multiply, twice), so
+    /// that every bit of the state reaches the low bits: hash tables take their bucket index
+    /// from the low bits, and the low bits of a plain product depend only on the low bits of
+    /// the factors, so keys that differ only in their high bits (`action << 32 | state`)
+    /// shared buckets (measured on the WAM feature memo: 83% of an inference in one probe
+    /// chain). A rotation (rustc-hash 2) or one folded multiply still left such keys in few
+    /// buckets (the test below).
     #[inline]
     fn finish(&self) -> u64 {
-        self.0
+        let mut h = self.0;
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
+        h ^= h >> 33;
+        h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
+        h ^ (h >> 33)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashSet;
+
+    fn hash_of(x: u64) -> u64 {
+        FxBuild.hash_one(x)
+    }
+
+    /// Keys that differ only in their high bits still spread over a table's buckets (the low
+    /// bits of the hash), and so do small keys.
+    #[test]
+    fn low_bits_depend_on_high_key_bits() {
+        for keys in [
+            (0..4096u64).map(|i| i << 32).collect::<Vec<_>>(),
+            (0..4096u64).map(|i| i << 52).collect(),
+            (0..4096u64).collect(),
+        ] {
+            let buckets: HashSet<u64> = keys.iter().map(|&k| hash_of(k) & 4095).collect();
+            assert!(
+                buckets.len() > 2400,
+                "{} of 4096 buckets used",
+                buckets.len()
+            );
+        }
     }
 }

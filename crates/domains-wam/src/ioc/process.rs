@@ -250,10 +250,11 @@ impl WamProcess {
     fn with_row<R>(&self, s: u32, action: ActionId, f: impl FnOnce(&[f64]) -> R) -> Option<R> {
         let mut row = [0.0f64; NUM_FEATURES];
         let interior = self.featurizer.samples() > 1;
-        // The state in the low bits: the Fx hash's low bits (the table's bucket index) depend
-        // only on the key's low bits, so with the state on top every transition with the same
-        // action id fell into one probe chain (measured: a warm inference of 46,884
-        // expansions spent 83% of its 10 s in this lookup).
+        // The state in the low bits: before `FxHasher::finish` mixed its output, the hash's
+        // low bits (the table's bucket index) depended only on the key's low bits, so with the
+        // state on top every transition with the same action id fell into one probe chain
+        // (measured: a warm inference of 46,884 expansions spent 83% of its 10 s in this
+        // lookup). Either order is fine now.
         let key = (u64::from(action) << 32) | u64::from(s);
         if interior {
             let memo = self.lock();
