@@ -5,8 +5,8 @@
 //! written there first if missing, about half a minute). On a generated Approach-Right scene:
 //! - `roadmap/reload_210k`: reading the cache (postcard) and rebuilding the k-d tree;
 //! - `scene/connect`: joining the scene (start and goal links);
-//! - `scene/bounds`: the heuristic's per-scene tables (breadth-first search, two Dijkstra
-//!   searches, the path-mass sweeps over the whole roadmap);
+//! - `scene/bounds`: the heuristic's per-scene tables (breadth-first search, every node's
+//!   destination terms, the path-mass sweeps over the whole roadmap);
 //! - `projection/straight`: projecting a straight-line demonstration (eq. 7.2) on a fresh
 //!   scene graph (lazy checks included);
 //! - `softstar/cold`: `SoftStar` (eps = 0.1) on a fresh process — bounds, lazy checks and

@@ -8,10 +8,10 @@ mod graph_common;
 use std::collections::HashSet;
 use std::sync::OnceLock;
 
-use domains_wam::ioc::features::{F_CONSTANT, F_GOAL_DISTANCE, F_LENGTH};
+use domains_wam::ioc::features::{F_CONSTANT, F_EE_TRAVEL, F_GOAL_DISTANCE, F_LENGTH};
 use domains_wam::ioc::heuristic::DEFAULT_FLOOR_MARGIN;
 use domains_wam::ioc::{
-    BoundCoefficients, FeatureKind, NUM_FEATURES, PathDistribution, WamProcess, feature_table,
+    EdgeFeaturizer, FeatureKind, NUM_FEATURES, PathDistribution, WamProcess, feature_table,
     floor_for, most_likely_path, theta_lower_bounds, weighted_path,
 };
 use domains_wam::roadmap_smooth::{shortcut, to_trajectory};
@@ -59,8 +59,9 @@ fn process(i: usize) -> &'static WamProcess {
 }
 
 /// Random weights: inside the learning box, or (when `signed`) with some negative weights and
-/// a constant raised so that the per-transition floor `c0` stays above `ln K`.
-fn random_theta(seed: u64, floor: f64, ln_k: f64, signed: bool) -> Vec<f64> {
+/// a constant raised so that the per-transition floor `c0` of `p` stays above `ln K`.
+fn random_theta(p: &WamProcess, seed: u64, ln_k: f64, signed: bool) -> Vec<f64> {
+    let floor = p.floor();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut theta = theta_lower_bounds(floor);
     for (i, t) in theta.iter_mut().enumerate() {
@@ -75,7 +76,7 @@ fn random_theta(seed: u64, floor: f64, ln_k: f64, signed: bool) -> Vec<f64> {
         }
     }
     if signed {
-        let c = BoundCoefficients::new(&theta, 10.0, 4).expect("finite");
+        let c = p.bound_coefficients(&theta).expect("finite");
         if c.c0 <= ln_k + 0.2 {
             theta[F_CONSTANT] += ln_k + 0.2 - c.c0;
         }
@@ -174,7 +175,7 @@ fn check_feature_values(p: &WamProcess, table: &[domains_wam::ioc::FeatureInfo])
         assert!(p.memoised_states() > 10);
     }
     // The cost is the dot product of the memoised features.
-    let theta = random_theta(1, p.floor(), 16f64.ln(), false);
+    let theta = random_theta(p, 1, 16f64.ln(), false);
     let s = p.start();
     out.clear();
     p.successors(&s, &mut out);
@@ -218,37 +219,55 @@ fn check_admissible(i: usize, theta: &[f64], informative: bool) -> Result<(), Te
 proptest! {
     #![proptest_config(common::cases(6))]
 
+    /// Every fixture (one and four samples per transition) in every case.
     #[test]
     fn heuristic_is_admissible_against_exact_soft_values(
-        i in 0..FIXTURES, seed in 0u64..1000, signed in any::<bool>()
+        seed in 0u64..1000, signed in any::<bool>()
     ) {
-        let p = process(i);
-        let ln_k = (p.graph().max_out_degree() as f64).ln();
-        let theta = random_theta(seed, p.floor(), ln_k, signed);
-        check_admissible(i, &theta, !signed)?;
+        for i in 0..FIXTURES {
+            let p = process(i);
+            let ln_k = (p.graph().max_out_degree() as f64).ln();
+            let theta = random_theta(p, seed, ln_k, signed);
+            check_admissible(i, &theta, !signed)?;
+        }
     }
 
     #[test]
-    fn softstar_agrees_with_exact_inference(i in 0..FIXTURES, seed in 0u64..1000) {
-        let p = process(i);
-        let theta = random_theta(seed, p.floor(), 0.0, false);
-        let exact = ExactEngine::sparse().solve(&p, &theta)
-            .map_err(|e| TestCaseError::fail(format!("exact: {e}")))?;
-        let engine = SoftStarParams::new(1e-7).validate().expect("params");
-        let ss = engine.run(&p, &theta).map_err(|e| TestCaseError::fail(format!("softstar: {e}")))?;
-        prop_assert!(ss.converged);
-        prop_assert!(
-            (ss.log_partition - exact.log_partition).abs() <= ss.bound + 1e-9,
-            "ln Z {} vs exact {} (bound {})", ss.log_partition, exact.log_partition, ss.bound
-        );
-        let ef = ss.expected_features.expect("features");
-        let ex = exact.expected_features.as_ref().expect("features");
-        for (k, (a, b)) in ef.iter().zip(ex).enumerate() {
-            prop_assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "feature {k}: {a} vs {b}");
+    fn softstar_agrees_with_exact_inference(seed in 0u64..1000) {
+        for i in 0..FIXTURES {
+            softstar_matches_exact(process(i), seed)?;
         }
-        // SoftStar explored only part of the graph.
-        prop_assert!(ss.expanded as usize <= exact.states.len());
     }
+}
+
+fn softstar_matches_exact(p: &WamProcess, seed: u64) -> Result<(), TestCaseError> {
+    let theta = random_theta(p, seed, 0.0, false);
+    let exact = ExactEngine::sparse()
+        .solve(p, &theta)
+        .map_err(|e| TestCaseError::fail(format!("exact: {e}")))?;
+    let engine = SoftStarParams::new(1e-7).validate().expect("params");
+    let ss = engine
+        .run(p, &theta)
+        .map_err(|e| TestCaseError::fail(format!("softstar: {e}")))?;
+    prop_assert!(ss.converged);
+    prop_assert!(
+        (ss.log_partition - exact.log_partition).abs() <= ss.bound + 1e-9,
+        "ln Z {} vs exact {} (bound {})",
+        ss.log_partition,
+        exact.log_partition,
+        ss.bound
+    );
+    let ef = ss.expected_features.expect("features");
+    let ex = exact.expected_features.as_ref().expect("features");
+    for (k, (a, b)) in ef.iter().zip(ex).enumerate() {
+        prop_assert!(
+            (a - b).abs() <= 1e-4 * (1.0 + b.abs()),
+            "feature {k}: {a} vs {b}"
+        );
+    }
+    // SoftStar explored only part of the graph.
+    prop_assert!(ss.expanded as usize <= exact.states.len());
+    Ok(())
 }
 
 #[test]
@@ -271,9 +290,9 @@ fn heuristic_is_neg_inf_outside_its_region_and_zero_at_the_goal() {
 
 #[test]
 fn most_likely_path_is_the_least_cost_path() {
-    for i in 0..3 {
+    for i in 0..FIXTURES {
         let p = process(i);
-        let theta = random_theta(7 + i as u64, p.floor(), 0.0, false);
+        let theta = random_theta(p, 7 + i as u64, 0.0, false);
         let best = most_likely_path(p, &theta, None).expect("path");
         let demo = best.demonstration();
         demo.validate(&p).expect("a path of the graph");
@@ -335,49 +354,59 @@ proptest! {
     /// The A* heuristic never exceeds the least cost to go (Bellman-Ford over the scene
     /// graph), and is informative at the start.
     #[test]
-    fn path_cost_bound_is_below_the_least_cost_to_go(i in 0..FIXTURES, seed in 0u64..1000) {
-        let p = process(i);
-        let theta = random_theta(seed, p.floor(), 0.0, false);
-        let n = p.graph().num_states();
-        let mut to_go = vec![f64::INFINITY; n];
-        to_go[p.graph().goal_state() as usize] = 0.0;
-        let mut out = Vec::new();
-        for _ in 0..n {
-            let mut changed = false;
-            for s in 0..n as u32 {
-                if p.is_goal(&s) {
-                    continue;
-                }
-                out.clear();
-                p.successors(&s, &mut out);
-                for tr in &out {
-                    let d = p.cost(&s, tr.action, &theta) + to_go[tr.next as usize];
-                    if d < to_go[s as usize] {
-                        to_go[s as usize] = d;
-                        changed = true;
-                    }
-                }
-            }
-            if !changed {
-                break;
-            }
+    fn path_cost_bound_is_below_the_least_cost_to_go(seed in 0u64..1000) {
+        for i in 0..FIXTURES {
+            path_cost_bound_holds(process(i), seed)?;
         }
-        for s in 0..n as u32 {
-            let b = p.path_cost_bound(s, &theta);
-            prop_assert!(b <= to_go[s as usize] + 1e-9, "state {s}: bound {b} > {}", to_go[s as usize]);
-        }
-        let s0 = p.start();
-        let (b0, c0) = (p.path_cost_bound(s0, &theta), to_go[s0 as usize]);
-        prop_assert!(b0 > 0.3 * c0, "bound at the start {b0} vs least cost {c0}");
-        // Tighter than the soft bound wherever both are finite.
-        prop_assert!(b0 >= p.cost_to_go_bound(&s0, &theta).max(0.0) - 1e-9);
     }
+}
+
+fn path_cost_bound_holds(p: &WamProcess, seed: u64) -> Result<(), TestCaseError> {
+    let theta = random_theta(p, seed, 0.0, false);
+    let n = p.graph().num_states();
+    let mut to_go = vec![f64::INFINITY; n];
+    to_go[p.graph().goal_state() as usize] = 0.0;
+    let mut out = Vec::new();
+    for _ in 0..n {
+        let mut changed = false;
+        for s in 0..n as u32 {
+            if p.is_goal(&s) {
+                continue;
+            }
+            out.clear();
+            p.successors(&s, &mut out);
+            for tr in &out {
+                let d = p.cost(&s, tr.action, &theta) + to_go[tr.next as usize];
+                if d < to_go[s as usize] {
+                    to_go[s as usize] = d;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    for s in 0..n as u32 {
+        let b = p.path_cost_bound(s, &theta);
+        prop_assert!(
+            b <= to_go[s as usize] + 1e-9,
+            "state {s}: bound {b} > {}",
+            to_go[s as usize]
+        );
+    }
+    let s0 = p.start();
+    let (b0, c0) = (p.path_cost_bound(s0, &theta), to_go[s0 as usize]);
+    prop_assert!(b0 > 0.3 * c0, "bound at the start {b0} vs least cost {c0}");
+    // Tighter than the soft bound wherever both are finite.
+    prop_assert!(b0 >= p.cost_to_go_bound(&s0, &theta).max(0.0) - 1e-9);
+    Ok(())
 }
 
 #[test]
 fn sampled_paths_match_the_expected_features() {
     let p = process(1);
-    let theta = random_theta(3, p.floor(), 0.0, false);
+    let theta = random_theta(p, 3, 0.0, false);
     let dist = PathDistribution::new(p, &theta, &SoftStarParams::new(1e-6)).expect("inference");
     let expected = dist
         .inference()
@@ -500,4 +529,90 @@ fn learning_on_simulated_scenes_transfers_to_held_out_scenes() {
     }
     println!("held-out hidden cost: learned {learned_total:.3}, initial {initial_total:.3}");
     assert!(learned_total < initial_total);
+}
+
+/// `m` samples per transition equal, feature by feature, the aggregate of `m` one-sample
+/// evaluations along the segment: an oracle for the split into destination contributions and
+/// edge terms, and for which features combine by their maximum (maxima by max, means by
+/// average, counts and bins by sum, end-effector travel by sum, the destination features
+/// from the last sample).
+#[test]
+fn samples_aggregate_like_single_sample_evaluations() {
+    let p = process(1);
+    let g = p.graph();
+    let one = EdgeFeaturizer::new(g.world().clone(), g.scene());
+    let table = feature_table();
+    let destination = [
+        "goal_distance",
+        "goal_ee_distance",
+        "goal_rotation",
+        "start_ee_distance",
+        "reaches_goal",
+    ];
+    let (mut out, mut checked) = (Vec::new(), 0);
+    let (mut f, mut row, mut agg) = (
+        vec![0.0; NUM_FEATURES],
+        vec![0.0; NUM_FEATURES],
+        vec![0.0; NUM_FEATURES],
+    );
+    for m in [2usize, 3, 4] {
+        let many = EdgeFeaturizer::new(g.world().clone(), g.scene())
+            .with_samples(m)
+            .expect("samples in range");
+        for s in (0..g.num_states() as u32).step_by(7) {
+            if p.is_goal(&s) {
+                continue;
+            }
+            out.clear();
+            p.successors(&s, &mut out);
+            for tr in out.iter().take(3) {
+                let (a, b) = (
+                    g.config(s).expect("state"),
+                    g.config(tr.next).expect("state"),
+                );
+                let to_goal = p.is_goal(&tr.next);
+                many.features(a, b, to_goal, &mut f);
+                agg.fill(0.0);
+                let mut prev = *a;
+                for j in 1..=m {
+                    let q = if j == m {
+                        *b
+                    } else {
+                        a.lerp(b, j as f64 / m as f64)
+                    };
+                    one.features(&prev, &q, to_goal && j == m, &mut row);
+                    for (k, info) in table.iter().enumerate() {
+                        let name = info.name.as_str();
+                        if destination.contains(&name) {
+                            if j == m {
+                                agg[k] = row[k];
+                            }
+                        } else if name.ends_with("_max") {
+                            agg[k] = agg[k].max(row[k]);
+                        } else if matches!(info.kind, FeatureKind::Unit) && name != "ee_travel" {
+                            agg[k] += row[k] / m as f64;
+                        } else if !matches!(info.kind, FeatureKind::Constant | FeatureKind::Length)
+                        {
+                            agg[k] += row[k];
+                        }
+                    }
+                    prev = q;
+                }
+                agg[F_CONSTANT] = 1.0;
+                agg[F_LENGTH] = a.distance(b) / 2.0;
+                agg[F_EE_TRAVEL] = agg[F_EE_TRAVEL].min(1.0); // capped at 1 over the whole edge
+                for (k, info) in table.iter().enumerate() {
+                    assert!(
+                        (f[k] - agg[k]).abs() <= 1e-9 * agg[k].abs().max(1.0),
+                        "m = {m}, {}: {} vs aggregate {}",
+                        info.name,
+                        f[k],
+                        agg[k]
+                    );
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 30, "{checked} transitions checked");
 }

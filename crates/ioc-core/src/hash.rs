@@ -5,7 +5,8 @@
 
 use std::hash::{BuildHasher, Hasher};
 
-/// Builds [`FxHasher`]s: the Fx hash (as in rustc), fast for the small integer keys states usually are.
+/// Builds [`FxHasher`]s: the Fx hash (rustc's word-at-a-time multiply) with a mixing finaliser,
+/// fast for the small integer keys states usually are.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct FxBuild;
 
@@ -69,8 +70,9 @@ impl Hasher for FxHasher {
     /// from the low bits, and the low bits of a plain product depend only on the low bits of
     /// the factors, so keys that differ only in their high bits (`action << 32 | state`)
     /// shared buckets (measured on the WAM feature memo: 83% of an inference in one probe
-    /// chain). A rotation (rustc-hash 2) or one folded multiply still left such keys in few
-    /// buckets (the test below).
+    /// chain). Measured with the test below: a final rotation (as rustc-hash 2) still put keys
+    /// `i << 52` into one of 4,096 buckets, one folded 128-bit multiply put keys `i << 32`
+    /// into 1,485; this finaliser into about 2,600 (random: 2,589).
     #[inline]
     fn finish(&self) -> u64 {
         let mut h = self.0;
@@ -92,7 +94,8 @@ mod tests {
     }
 
     /// Keys that differ only in their high bits still spread over a table's buckets (the low
-    /// bits of the hash), and so do small keys.
+    /// bits of the hash): without the finaliser the first two sets fall into one bucket. Small
+    /// keys (the third set) spread either way; they check that mixing does not clump them.
     #[test]
     fn low_bits_depend_on_high_key_bits() {
         for keys in [

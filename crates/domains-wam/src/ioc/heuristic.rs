@@ -8,7 +8,7 @@
 //! for weights `theta` every transition `e` costs at least
 //!
 //! ```text
-//! cost(e) >= c0 + c1 len(e) + g f_goal(dest(e))
+//! cost(e) >= c0 + c1 len(e)
 //! ```
 //!
 //! - `c0 = theta_constant + sum over unit features and flags of min(0, theta_i) + sum over
@@ -16,9 +16,10 @@
 //!   samples falls in exactly one bin of a histogram), plus `theta_length l_max /
 //!   LENGTH_SCALE` when `theta_length < 0` (`l_max` bounds every transition's length) and
 //!   `theta_goal_distance` when that is negative (the feature is at most 1);
-//! - `c1 = max(theta_length, 0) / LENGTH_SCALE` per radian of joint-space length;
-//! - `g = max(theta_goal_distance, 0)` per unit of the goal distance feature `f_goal(t) =
-//!   |t - goal| / diameter` of the destination.
+//! - `c1 = max(theta_length, 0) / LENGTH_SCALE` per radian of joint-space length.
+//!
+//! A positive goal-distance weight is charged through the destination terms below (the
+//! feature `f_goal(t) = |t - goal| / diameter` is a property of the destination `t`).
 //!
 //! # Path bound
 //!
@@ -42,7 +43,7 @@
 //! A transition's last sample is its destination `t` (`lerp(s, t, 1) = t` exactly), so every
 //! transition into `t` costs at least `c0 + c1 len + phi_theta(t)`: `phi_theta(t)` is
 //! `max(theta_i, 0)` times `t`'s own contribution for each non-histogram feature
-//! ([`EdgeFeaturizer::destination_contributions`]; it includes `g f_goal(t)`) plus
+//! ([`EdgeFeaturizer::destination_contributions`]; it includes the goal distance) plus
 //! `theta_{bin of t} - min_b theta_b` per histogram (the other `m - 1` samples are in `c0`;
 //! with the default `m = 1` there are none and the bound is exact on every sample). Per weight
 //! vector one Dijkstra gives `D_theta(v) = min over paths of sum (c1 len + phi_theta(dest))`
@@ -65,11 +66,12 @@
 //! `W` bound holds: every weight `>= 0` and the constant `>= c_f`, so `c0 >= theta_constant >=
 //! c_f`. States with no path to the goal even in the unblocked graph get `+inf` (their exact
 //! value). (Earlier versions also kept the `theta`-independent least length `D` and goal
-//! distance sum `G`; `D_theta >= c1 D + g G` always, so they were dropped: two Dijkstra
-//! searches, about 0.3 s per scene at 210,000 nodes.)
+//! distance sum `G`; `D_theta >= c1 D + max(theta_goal_distance, 0) G` always, up to the `f32`
+//! rounding of the stored destination terms, so they were dropped: two Dijkstra searches,
+//! about 0.3 s per scene at 210,000 nodes.)
 //!
 //! `h_hat` may be negative near the goal (`-ln W` counts the many paths); it is `0` at the
-//! goal. The memoised features are stored as `f32`, so `c1`, `g` and the destination terms are
+//! goal. The memoised feature rows are stored as `f32`, so `c1` and the destination terms are
 //! shrunk by a relative `1e-6`: the rounding of the stored features (at most `6e-8` relative)
 //! cannot push a cost below the bound.
 
@@ -77,9 +79,7 @@ use std::cmp::Ordering;
 use std::collections::{BinaryHeap, VecDeque};
 use std::time::Instant;
 
-use super::features::{
-    EdgeFeaturizer, F_CONSTANT, F_EE_TRAVEL, F_GOAL_DISTANCE, F_LENGTH, FeatureKind, LENGTH_SCALE,
-};
+use super::features::{EdgeFeaturizer, F_CONSTANT, F_EE_TRAVEL, FeatureKind, LENGTH_SCALE};
 use super::features::{NUM_FEATURES, feature_table};
 use crate::roadmap_scene::SceneRoadmap;
 
@@ -91,19 +91,18 @@ const MAX_GROUPS: usize = 32;
 pub const DEFAULT_FLOOR_MARGIN: f64 = 0.5;
 /// Default Gauss–Seidel sweeps for `W` (they stop earlier once the largest relative change
 /// falls below `1e-6`). Measured on 19 held-out scenes at 210,000 nodes: 20 sweeps lose at
-/// most 1.2 nats of `h_hat(start)` against 40 (about 6% more expansions) and save 0.25 s of
+/// most 1.2 nats of `h_hat(start)` against the earlier cap of 60, which stopped after about
+/// 40 (about 6% more expansions), and save 0.25 s of
 /// the per-scene tables; 10 sweeps lose up to 19 nats (four times the expansions).
 pub const DEFAULT_MASS_SWEEPS: usize = 20;
 
 /// The per-`theta` coefficients of the per-transition lower bound.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoundCoefficients {
-    /// Lower bound on every transition's cost apart from the length and goal distance terms.
+    /// Lower bound on every transition's cost apart from its length and destination terms.
     pub c0: f64,
     /// Cost per radian of joint-space length.
     pub c1: f64,
-    /// Cost per unit of the destination's goal distance feature.
-    pub g: f64,
 }
 
 impl BoundCoefficients {
@@ -119,7 +118,6 @@ impl BoundCoefficients {
         let m = samples as f64;
         let mut c0 = 0.0;
         let mut c1 = 0.0;
-        let mut g = 0.0;
         let mut group_min = [f64::INFINITY; MAX_GROUPS];
         let mut groups = 0;
         for (info, &w) in feature_table().iter().zip(theta) {
@@ -132,14 +130,11 @@ impl BoundCoefficients {
                         c0 += w * max_edge_length / LENGTH_SCALE;
                     }
                 }
-                FeatureKind::GoalDistance => {
-                    if w >= 0.0 {
-                        g = w * (1.0 - ROUNDING_SLACK);
-                    } else {
-                        c0 += w;
-                    }
+                // Positive weights are charged at the destination (`phi`), negative ones at
+                // the feature's largest value, 1 (the goal distance is a unit feature too).
+                FeatureKind::Unit | FeatureKind::Flag | FeatureKind::GoalDistance => {
+                    c0 += w.min(0.0);
                 }
-                FeatureKind::Unit | FeatureKind::Flag => c0 += w.min(0.0),
                 FeatureKind::Count => c0 += m * w.min(0.0),
                 FeatureKind::Bin { group } => {
                     let gi = usize::from(group);
@@ -149,7 +144,7 @@ impl BoundCoefficients {
             }
         }
         c0 += group_min[..groups].iter().map(|w| m * w).sum::<f64>();
-        Some(Self { c0, c1, g })
+        Some(Self { c0, c1 })
     }
 }
 
@@ -169,9 +164,6 @@ pub fn theta_lower_bounds(floor: f64) -> Vec<f64> {
 pub fn floor_for(max_degree: usize, margin: f64) -> f64 {
     (max_degree.max(1) as f64).ln() + margin
 }
-
-/// Indices the bound uses directly (for tests and docs).
-pub const DISTANCE_FEATURES: [usize; 2] = [F_LENGTH, F_GOAL_DISTANCE];
 
 /// The `theta`-independent per-scene quantities of the bound (see the module docs), indexed
 /// by state (`0..n` nodes, `n` start, `n + 1` goal).

@@ -49,7 +49,8 @@ type ThetaTable = (Vec<f64>, Arc<Vec<f64>>);
 /// The roadmap decision process of one scene: states are [`SceneRoadmap`] states (`u32`
 /// roadmap node ids, then the scene's start and goal), transitions its free edges
 /// (deterministic, checked lazily), features the [`NUM_FEATURES`] of
-/// [`super::features`] (computed on first use and memoised per transition, as `f32`), the
+/// [`super::features`] (each state's destination contributions computed on first use and
+/// memoised as `f32`; full rows memoised per transition only with more than one sample), the
 /// goal the scene's goal state, and the heuristic the admissible bound of
 /// [`super::heuristic`]. Implements ioc-core's `Model` (so `SoftStar`, the exact engines and
 /// the learner run on it) and is `Sync`.
@@ -276,6 +277,10 @@ impl WamProcess {
             .edge_terms(from, to, &ee_from, &ee_to, &mut row);
         combine_destination(&mut row, dest);
         if interior {
+            // The caller sees the stored (f32) row, on this call as on later ones.
+            for x in &mut row {
+                *x = f64::from(*x as f32);
+            }
             let mut memo = self.lock();
             if !memo.edge_index.contains_key(&key) {
                 let r = (memo.edge_rows.len() / NUM_FEATURES) as u32;
