@@ -51,10 +51,9 @@ pub struct Plan {
     pub l2: f64,
     /// `SoftStar`'s tolerance on `ln Z` (nats) during learning.
     pub epsilon: f64,
-    /// `SoftStar`'s budget per inference during learning: at most this many pops, after a
-    /// greedy dive of at most `dive_steps` expansions that gives the explored set a complete
-    /// path (so a capped inference still has a finite estimate and expected features).
-    pub max_pops: u64,
+    /// `SoftStar`'s greedy dive during learning (at most this many expansions; the explored
+    /// set then holds a complete path from the start). Inference runs to `epsilon`, without a
+    /// pop budget (docs/wam-experiment.md: why there is none any more).
     pub dive_steps: usize,
     /// A* budgets: the most likely path is searched exactly for at most `exact_expansions`;
     /// beyond, weighted A* with `fallback_weight` (a path within that factor of the least
@@ -89,7 +88,6 @@ impl Plan {
             step_size: 0.1,
             l2: 0.05,
             epsilon: 0.1,
-            max_pops: 5_000,
             dive_steps: 400,
             exact_expansions: 30_000,
             fallback_weight: 2.0,

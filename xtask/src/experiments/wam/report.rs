@@ -261,8 +261,8 @@ pub fn markdown(run: &RunInfo<'_>, tasks: &[TaskResult], figure: &Path) -> Strin
         "Data: {} ({}). Roadmap: {} nodes, {} directed edges ({}, {}). Per task: {:.0}% of \
          the demonstrations train, the rest are held-out test scenes; {} random scenes per \
          task, shared by the trials; {} seeded trial(s). Graph IOC: ioc-core's learner with \
-         `SoftStar` (eps = {} nats, at most {} pops per inference) on the demonstrations' \
-         projections (eq. 7.2), {} epochs, batch {}, L2 {}, weights boxed below by the \
+         `SoftStar` (eps = {} nats, run to it after a dive of at most {} expansions) on the \
+         demonstrations' projections (eq. 7.2), {} epochs, batch {}, L2 {}, weights boxed below by the \
          heuristic's floor (constant >= {:.2}). Waypoint LQR: {} steps, {} waypoints from the \
          most likely path (placed by the demonstrations' progress profile), fitted for {} \
          iterations on the training demonstrations paired with their projections; {} sampled \
@@ -281,7 +281,7 @@ pub fn markdown(run: &RunInfo<'_>, tasks: &[TaskResult], figure: &Path) -> Strin
         plan.random_scenes,
         plan.trials,
         plan.epsilon,
-        plan.max_pops,
+        plan.dive_steps,
         plan.epochs,
         plan.batch_size,
         plan.l2,

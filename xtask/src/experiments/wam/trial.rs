@@ -378,7 +378,6 @@ pub fn run(
         })
         .collect::<Result<Vec<_>>>()?;
     let engine = SoftStarParams {
-        max_pops: Some(plan.max_pops),
         dive_steps: plan.dive_steps,
         ..SoftStarParams::new(plan.epsilon)
     }
