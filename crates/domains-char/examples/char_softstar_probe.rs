@@ -2,7 +2,7 @@
 //! takes, for profiling and for tuning the heuristic.
 //!
 //! ```sh
-//! cargo run --release -p domains-char --example softstar_probe -- [ALPHABET_DIR] [--n N] [--scale S] [--max-pops P] [--eps E] [--dive STEPS]
+//! cargo run --release -p domains-char --example char_softstar_probe -- [ALPHABET_DIR] [--n N] [--scale S] [--max-pops P] [--eps E] [--dive STEPS]
 //! ```
 //!
 //! Runs SoftStar (expected features on, as in training) on `N` (default 40) drawings

@@ -2,7 +2,7 @@
 //! build time, work and time to converge, for tuning and profiling.
 //!
 //! ```sh
-//! cargo run --release -p domains-soccer --example softstar_probe -- [--weight W] [--end E] [--eps EPS]
+//! cargo run --release -p domains-soccer --example soccer_softstar_probe -- [--weight W] [--end E] [--eps EPS]
 //! ```
 //!
 //! Every weight is `W` (default 0.5) except the end transition's, `E` (default 5). With
