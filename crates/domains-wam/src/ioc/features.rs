@@ -15,9 +15,11 @@
 //! `m = 1` the bound is exact on every sample and the graph IOC predicts as well (the WAM
 //! experiment's success rates). Edges are still checked for collisions along their length.
 //! The destination sample of every transition into a node is the same, so it is computed once
-//! per node ([`crate::ioc::WamProcess`] memoises it). Per sample: the arm's exact signed distance to each object (table, target,
-//! obstacles), the smallest self-pair distance, the end-effector (flange) position relative to
-//! the target in the target's approach frame, and the flange orientation relative to the start
+//! per node ([`crate::ioc::WamProcess`] memoises it).
+//!
+//! Per sample: the arm's exact signed distance to each object (table, target, obstacles), the
+//! smallest self-pair distance, the end-effector (flange) position relative to the target in
+//! the target's approach frame, and the flange orientation relative to the start
 //! configuration's.
 //!
 //! The approach frame of the target: `u` the horizontal unit vector from the base axis to the
