@@ -38,8 +38,16 @@ impl Memo {
         }
     }
 
-    fn node_row(&self, r: usize) -> &[f32] {
-        &self.node_rows[r * NUM_FEATURES..(r + 1) * NUM_FEATURES]
+    /// Row `r`'s end-effector position, and its destination contributions into `row` (as
+    /// `f64`) when asked for.
+    fn terms(&self, r: usize, row: Option<&mut [f64; NUM_FEATURES]>) -> Vector3<f64> {
+        if let Some(row) = row {
+            let stored = &self.node_rows[r * NUM_FEATURES..(r + 1) * NUM_FEATURES];
+            for (o, &x) in row.iter_mut().zip(stored) {
+                *o = f64::from(x);
+            }
+        }
+        self.node_ee[r]
     }
 }
 
@@ -212,18 +220,10 @@ impl WamProcess {
     /// The destination contributions (as `f64`, into `row`) and end-effector position of
     /// state `s`, computed on first use; `None` for a state that does not exist.
     fn node_terms(&self, s: u32, row: Option<&mut [f64; NUM_FEATURES]>) -> Option<Vector3<f64>> {
-        let copy = |memo: &Memo, r: usize, row: Option<&mut [f64; NUM_FEATURES]>| {
-            if let Some(row) = row {
-                for (o, &x) in row.iter_mut().zip(memo.node_row(r)) {
-                    *o = f64::from(x);
-                }
-            }
-            memo.node_ee[r]
-        };
         {
             let memo = self.lock();
             if let Some(r) = memo.node(s) {
-                return Some(copy(&memo, r, row));
+                return Some(memo.terms(r, row));
             }
         }
         let q = self.graph.config(s)?;
@@ -242,7 +242,7 @@ impl WamProcess {
             memo.node_index[s as usize] = r as u32;
             r
         };
-        Some(copy(&memo, r, row))
+        Some(memo.terms(r, row))
     }
 
     /// Runs `f` on the feature row of `s --action-->`: the destination's memoised
@@ -271,8 +271,23 @@ impl WamProcess {
         let t = self.graph.target(s, action)?;
         let (from, to) = (self.graph.config(s)?, self.graph.config(t)?);
         let mut dest = [0.0f64; NUM_FEATURES];
-        let ee_to = self.node_terms(t, Some(&mut dest))?;
-        let ee_from = self.node_terms(s, None)?;
+        // Both ends memoised (the usual case on a hot path): one lock for both.
+        let known = {
+            let memo = self.lock();
+            match (memo.node(t), memo.node(s)) {
+                (Some(rt), Some(rs)) => {
+                    Some((memo.terms(rt, Some(&mut dest)), memo.terms(rs, None)))
+                }
+                _ => None,
+            }
+        };
+        let (ee_to, ee_from) = match known {
+            Some(ees) => ees,
+            None => (
+                self.node_terms(t, Some(&mut dest))?,
+                self.node_terms(s, None)?,
+            ),
+        };
         self.featurizer
             .edge_terms(from, to, &ee_from, &ee_to, &mut row);
         combine_destination(&mut row, dest);
